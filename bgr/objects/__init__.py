@@ -1,0 +1,1 @@
+"""Graspable objects: specs, procedural sets and their randomisation."""

@@ -1,0 +1,114 @@
+"""Typed robot description: an arm and a hand, each joint addressed by name, gains in SI units.
+
+A `RobotSpec` is what every engine backend, controller and task reads about the robot. It is
+built by `bgr.robot.loader.load_robot` from a robot YAML and is immutable afterwards.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+
+class RobotSpecError(ValueError):
+    """A robot YAML or description is malformed; the message names the file and the field."""
+
+
+@dataclass(frozen=True)
+class FrameSpec:
+    """A frame rigidly attached to a link: position (m) and rotation as a wxyz quaternion."""
+
+    link: str
+    pos: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    quat: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class DescriptionPart:
+    """One URDF (or MJCF, MuJoCo only) file; every part after the first is fixed to `parent_link`."""
+
+    file: Path
+    parent_link: str | None = None
+    pos: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    quat: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class JointGroupSpec:
+    """Joints of one group (arm or hand) in the robot's own order, with per-joint SI parameters.
+
+    kp [N m/rad], kd [N m s/rad], effort [N m], armature [kg m^2], damping [N m s/rad],
+    lower/upper [rad]: arrays of length len(joints), in the order of `joints`.
+    """
+
+    joints: tuple[str, ...]
+    kp: np.ndarray
+    kd: np.ndarray
+    effort: np.ndarray
+    armature: np.ndarray
+    damping: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+
+    @property
+    def dof(self) -> int:
+        return len(self.joints)
+
+
+@dataclass(frozen=True)
+class HandSpec:
+    """The hand: its joints plus what the hand module and rewards need to know about it."""
+
+    group: JointGroupSpec
+    palm: FrameSpec
+    contact_links: tuple[str, ...]        # links whose object contact is observed (teacher obs)
+    contact_weights: np.ndarray           # coverage reward weight per contact link
+    v_max: float                          # velocity-field speed limit, rad/s (Eq. 4)
+    slow_down_distance: float             # d in Eq. 4, rad
+    pregrasp: np.ndarray                  # splayed posture held while g_t = 0, rad
+    synergy_file: Path | None = None      # .npz with `mean` (n,) and `basis` (k, n)
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """An arm with a hand on its flange, mounted at `mount_pos`/`mount_quat` in the world."""
+
+    name: str
+    source: Path                          # the YAML this spec was read from
+    description: tuple[DescriptionPart, ...]
+    arm: JointGroupSpec
+    hand: HandSpec
+    arm_home: np.ndarray                  # rad, arm joint order
+    base_link: str                        # root link of the arm chain
+    flange_link: str                      # link the hand is fixed to
+    mount_pos: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    mount_quat: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
+    extras: dict = field(default_factory=dict)
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """All actuated joints, arm first then hand: the order of every q array in bgr."""
+        return self.arm.joints + self.hand.group.joints
+
+    @property
+    def nq(self) -> int:
+        return self.arm.dof + self.hand.group.dof
+
+    @property
+    def arm_slice(self) -> slice:
+        return slice(0, self.arm.dof)
+
+    @property
+    def hand_slice(self) -> slice:
+        return slice(self.arm.dof, self.nq)
+
+    def stacked(self, name: str) -> np.ndarray:
+        """A per-joint parameter (kp, kd, effort, ...) for all joints, arm then hand."""
+        return np.concatenate([getattr(self.arm, name), getattr(self.hand.group, name)])
+
+    @property
+    def home(self) -> np.ndarray:
+        """Full configuration at home: arm home, hand in its pre-grasp posture."""
+        return np.concatenate([self.arm_home, self.hand.pregrasp])
