@@ -1,0 +1,1 @@
+"""Task definitions: the grasp-and-lift training task and the evaluation protocols."""
