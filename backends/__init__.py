@@ -16,6 +16,8 @@ if TYPE_CHECKING:
 # name -> (module with a `BACKEND` class attribute, the Python package it needs)
 _REGISTRY: dict[str, tuple[str, str]] = {
     "mujoco": ("bgr.backends.mujoco", "mujoco"),
+    "sapien": ("bgr.backends.sapien", "sapien"),
+    "pybullet": ("bgr.backends.pybullet", "pybullet"),
 }
 
 

@@ -141,6 +141,24 @@ class Backend(ABC):
     def object_mass(self) -> np.ndarray:
         """(num_envs,) current object masses, kg."""
 
+    @abstractmethod
+    def object_inertia(self) -> np.ndarray:
+        """(num_envs, 3) principal moments of inertia of the objects about their centre of mass, kg m^2."""
+
+    @abstractmethod
+    def joint_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper joint limits (nq,) as the engine holds them, in `joint_names` order."""
+
+    # ----------------------------------------------------------- benchmark
+    @abstractmethod
+    def raw_step_rate(self, nstep: int) -> float:
+        """Physics steps/s of the engine's own plain loop, `nstep` steps of world 0's model, in this process.
+
+        The reference for wrapper-overhead ratios (`bgr bench`): the same model, the same per-step
+        work an engine user would write by hand (PD torques where the engine needs them), no bgr
+        code in the loop, one thread.
+        """
+
     def close(self) -> None:
         """Release engine resources (worker processes, clients)."""
 

@@ -69,6 +69,7 @@ class HandSpec:
     slow_down_distance: float             # d in Eq. 4, rad
     pregrasp: np.ndarray                  # splayed posture held while g_t = 0, rad
     synergy_file: Path | None = None      # .npz with `mean` (n,) and `basis` (k, n)
+    close: np.ndarray | None = None       # closed posture of the scripted-closure baseline, rad
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,360 @@
+"""MuJoCo backend: N worlds on `mujoco.batch.Batch`, one MjModel per world, rolled out T steps per call.
+
+Each world runs its own model (`set_models`), compiled from the scene for its object and scale
+(cached per (object index, scale)) and then edited in place for per-world gains, object mass and
+friction. Joint commands become an actuator control sequence computed before the rollout, so a
+control period of T physics steps is one call into C on the batch's thread pool, without the GIL.
+
+Derived quantities (link poses, contact flags) are refreshed lazily by one position-stage
+forward pass after a step or reset, so they describe the current state.
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+import time
+
+import mujoco
+import mujoco.batch as mjb
+import numpy as np
+
+from bgr.backends.base import Backend, Contacts
+from bgr.backends.mujoco.scene import SceneLayout, compile_world, pd_actuator_params, scene_layout
+from bgr.scene import SceneSpec
+
+
+def _quat_to_mat(q: np.ndarray) -> np.ndarray:
+    """(..., 4) wxyz unit quaternions -> (..., 3, 3) rotation matrices."""
+    w, x, y, z = np.moveaxis(np.asarray(q, dtype=float), -1, 0)
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+    ], -2)
+
+
+def _ids(env_ids, num_envs: int) -> np.ndarray:
+    ids = np.atleast_1d(np.asarray(env_ids, dtype=np.int64))
+    if ids.ndim != 1 or (ids.size and (ids.min() < 0 or ids.max() >= num_envs)):
+        raise IndexError(f"env_ids: expected indices in [0, {num_envs}), got {ids}")
+    return ids
+
+
+def _rows(x, n: int, width: int, name: str) -> np.ndarray:
+    a = np.asarray(x, dtype=np.float64)
+    if a.shape != (n, width):
+        raise ValueError(f"{name}: expected shape ({n}, {width}), got {a.shape}")
+    return a
+
+
+class MujocoBackend(Backend):
+    """The Backend contract on MuJoCo CPU, batched with mujoco.batch.Batch."""
+
+    name = "mujoco"
+
+    def __init__(self, scene: SceneSpec, num_envs: int, *, num_threads: int = 0, seed: int = 0):
+        super().__init__(scene, num_envs, num_threads=num_threads, seed=seed)
+        self._variants: dict[tuple[int, float], mujoco.MjModel] = {}
+        n = self.num_envs
+        self._object_index = np.arange(n) % len(scene.objects)
+        self._object_scale = np.ones(n)
+        self.models: list[mujoco.MjModel] = [copy.copy(self._variant(int(i), 1.0)) for i in self._object_index]
+        self.layout: SceneLayout = scene_layout(self.models[0], scene)
+        self._scratch = mujoco.MjData(self.models[0])   # for mj_setConst after mass edits
+        robot = scene.robot
+        self._kp = np.tile(robot.stacked("kp"), (n, 1)) if robot else np.zeros((n, 0))
+        self._kd = np.tile(robot.stacked("kd"), (n, 1)) if robot else np.zeros((n, 0))
+        self._ctrl_q = np.zeros((n, self.nq))    # ctrl = ctrl_q * q_cmd + ctrl_qd * qd_cmd
+        self._ctrl_qd = np.zeros((n, self.nq))
+        self._last_q_cmd = np.zeros((n, self.nq))    # the command held after the last step / reset
+        self._last_qd_cmd = np.zeros((n, self.nq))
+        for i in range(n):
+            self._write_gains(i)
+        nthread = self.num_threads if self.num_threads > 0 else (os.cpu_count() or 1)
+        self._batch = mjb.Batch(self.models[0], nsim=n, nthread=nthread)
+        self._batch.set_models(self.models)
+        self._qpos = self._batch.bind("qpos")
+        self._qvel = self._batch.bind("qvel")
+        self._ctrl = self._batch.bind("ctrl")
+        self._xpos = self._batch.bind("xpos")
+        self._xquat = self._batch.bind("xquat")
+        self._sensordata = self._batch.bind("sensordata")
+        self._fault = np.zeros(n, dtype=bool)
+        self._fault_reason: list[str] = [""] * n
+        self._stale = True
+        self._links: dict[str, int] = {}
+        # Start every world in a valid state: robot at home, object resting on the table (qpos0).
+        self._batch.reset()
+        obj = self._qpos[:, self.layout.object_qpos:self.layout.object_qpos + 7].copy()
+        self.reset(np.arange(n), np.tile(robot.home, (n, 1)) if robot else np.zeros((n, 0)), obj)
+
+    # ------------------------------------------------------------ models
+    def _variant(self, object_index: int, scale: float) -> mujoco.MjModel:
+        """The pristine compiled model of one (object, scale), compiled once."""
+        key = (int(object_index), float(scale))
+        if key not in self._variants:
+            self._variants[key] = compile_world(self.scene, *key)
+        return self._variants[key]
+
+    def model(self, env_id: int = 0) -> mujoco.MjModel:
+        """World `env_id`'s compiled model (gains, object, mass, friction as set), e.g. for a raw mj_step loop."""
+        return self.models[int(_ids(env_id, self.num_envs)[0])]
+
+    @property
+    def batch(self) -> mjb.Batch:
+        """The underlying mujoco.batch.Batch (advanced use: bind more fields, render a world)."""
+        return self._batch
+
+    def _write_gains(self, i: int) -> None:
+        """Actuator parameters and command map of world i from its kp, kd."""
+        m, act = self.models[i], self.layout.actuators
+        gain, bq, bqd, self._ctrl_q[i], self._ctrl_qd[i] = pd_actuator_params(self._kp[i], self._kd[i])
+        m.actuator_gainprm[act, 0] = gain
+        m.actuator_biasprm[act, 0] = 0.0
+        m.actuator_biasprm[act, 1] = bq
+        m.actuator_biasprm[act, 2] = bqd
+
+    # ------------------------------------------------------------- state
+    def reset(self, env_ids, q, object_pose, qd=None, object_velocity=None) -> None:
+        ids = _ids(env_ids, self.num_envs)
+        n, L = len(ids), self.layout
+        q = _rows(q, n, self.nq, "reset(q)")
+        pose = _rows(object_pose, n, 7, "reset(object_pose)").copy()
+        qd = np.zeros((n, self.nq)) if qd is None else _rows(qd, n, self.nq, "reset(qd)")
+        vel = np.zeros((n, 6)) if object_velocity is None else _rows(object_velocity, n, 6, "reset(object_velocity)")
+        norm = np.linalg.norm(pose[:, 3:], axis=1)
+        if np.any(norm < 1e-9) or not np.all(np.isfinite(pose)):
+            raise ValueError("reset(object_pose): quaternions must be finite and nonzero")
+        pose[:, 3:] /= norm[:, None]
+        if not n:
+            return
+        self._batch.reset(ids, stage=int(mujoco.mjtStage.mjSTAGE_NONE))
+        qpos, qvel = self._qpos, self._qvel
+        qpos[np.ix_(ids, L.joint_qpos)] = q
+        qvel[np.ix_(ids, L.joint_dof)] = qd
+        qpos[ids, L.object_qpos:L.object_qpos + 7] = pose
+        qvel[ids, L.object_dof:L.object_dof + 6] = self._to_joint_velocity(pose[:, 3:], vel)
+        self._last_q_cmd[ids], self._last_qd_cmd[ids] = q, 0.0
+        self._write_held_ctrl(ids)
+        self._fault[ids] = False
+        for i in ids:
+            self._fault_reason[i] = ""
+        self._stale = True
+
+    def set_gains(self, env_ids, kp, kd) -> None:
+        ids = _ids(env_ids, self.num_envs)
+        kp = _rows(kp, len(ids), self.nq, "set_gains(kp)")
+        kd = _rows(kd, len(ids), self.nq, "set_gains(kd)")
+        if np.any(kp < 0) or np.any(kd < 0) or not (np.all(np.isfinite(kp)) and np.all(np.isfinite(kd))):
+            raise ValueError("set_gains: kp and kd must be finite and >= 0")
+        self._kp[ids], self._kd[ids] = kp, kd
+        for i in ids:
+            self._write_gains(int(i))
+        self._write_held_ctrl(ids)   # the last command keeps acting, under the new gains
+        self._batch.set_models(self.models)
+
+    def _write_held_ctrl(self, ids: np.ndarray) -> None:
+        """ctrl of worlds `ids` from their last joint command."""
+        if self.nq:
+            self._ctrl[np.ix_(ids, self.layout.actuators)] = (
+                self._ctrl_q[ids] * self._last_q_cmd[ids] + self._ctrl_qd[ids] * self._last_qd_cmd[ids])
+
+    def step(self, q_cmd, qd_cmd) -> None:
+        q_cmd = np.asarray(q_cmd, dtype=np.float64)
+        qd_cmd = np.asarray(qd_cmd, dtype=np.float64)
+        if q_cmd.ndim != 3 or q_cmd.shape[0] != self.num_envs or q_cmd.shape[2] != self.nq:
+            raise ValueError(f"step(q_cmd): expected shape ({self.num_envs}, T, {self.nq}), got {q_cmd.shape}")
+        if qd_cmd.shape != q_cmd.shape:
+            raise ValueError(f"step(qd_cmd): expected shape {q_cmd.shape}, got {qd_cmd.shape}")
+        nstep = q_cmd.shape[1]
+        if nstep < 1:
+            raise ValueError("step: T must be >= 1")
+        active = np.flatnonzero(~self._fault)
+        if not active.size:
+            return
+        every = active.size == self.num_envs
+        control = None
+        if self.nq:
+            ctrl = self._ctrl_q[:, None, :] * q_cmd + self._ctrl_qd[:, None, :] * qd_cmd
+            if not np.all(np.isfinite(ctrl)):
+                raise ValueError("step: q_cmd and qd_cmd must be finite")
+            control = np.zeros((self.num_envs, nstep, self.models[0].nu))
+            control[:, :, self.layout.actuators] = ctrl
+            if not every:
+                control = control[active]
+        self._last_q_cmd[active], self._last_qd_cmd[active] = q_cmd[active, -1], qd_cmd[active, -1]
+        warn0 = self._batch.warning[:, :, 1].sum(axis=1)
+        try:
+            self._batch.rollout(nstep, control=control, record=(), ids=None if every else active)
+        except mjb.SimulationError as exc:
+            for i in np.asarray(exc.ids):
+                self._mark_fault(int(i), f"SimulationError: {self._batch.error(int(i))}")
+        warn1 = self._batch.warning[:, :, 1].sum(axis=1)
+        for i in active[warn1[active] > warn0[active]]:
+            names = [w.name for w, c in zip(mujoco.mjtWarning.__members__.values(), self._batch.warning[i, :, 1]) if c]
+            self._mark_fault(int(i), f"MuJoCo warning {', '.join(names)}")
+        bad = ~(np.isfinite(self._qpos[active]).all(axis=1) & np.isfinite(self._qvel[active]).all(axis=1))
+        for i in active[bad]:
+            self._mark_fault(int(i), "non-finite state")
+        self._stale = True
+
+    def _mark_fault(self, i: int, reason: str) -> None:
+        self._fault[i] = True
+        if not self._fault_reason[i]:
+            self._fault_reason[i] = reason
+
+    def fault_reason(self, env_id: int) -> str:
+        """Why world `env_id` is faulted ('' if it is not)."""
+        return self._fault_reason[int(env_id)]
+
+    def _refresh(self) -> None:
+        """Kinematics and contact sensors at the current state (one position-stage forward pass)."""
+        if self._stale:
+            active = np.flatnonzero(~self._fault)   # faulted worlds keep their last derived values
+            if active.size:
+                self._batch.forward(None if active.size == self.num_envs else active, stage=int(mujoco.mjtStage.mjSTAGE_POS))
+            self._stale = False
+
+    def joint_state(self):
+        L = self.layout
+        return self._qpos[:, L.joint_qpos].copy(), self._qvel[:, L.joint_dof].copy()
+
+    def object_state(self):
+        L = self.layout
+        pose = self._qpos[:, L.object_qpos:L.object_qpos + 7].copy()
+        v = self._qvel[:, L.object_dof:L.object_dof + 6]
+        rot = _quat_to_mat(pose[:, 3:])
+        ang = np.einsum("nij,nj->ni", rot, v[:, 3:])
+        return pose, np.concatenate([v[:, :3], ang], axis=1)
+
+    @staticmethod
+    def _to_joint_velocity(quat: np.ndarray, vel: np.ndarray) -> np.ndarray:
+        """World-frame (v, w) -> free-joint qvel (v world, w in the body frame)."""
+        rot = _quat_to_mat(quat)
+        return np.concatenate([vel[:, :3], np.einsum("nji,nj->ni", rot, vel[:, 3:])], axis=1)
+
+    def link_pose(self, link: str) -> np.ndarray:
+        if link not in self._links:
+            bid = mujoco.mj_name2id(self.models[0], mujoco.mjtObj.mjOBJ_BODY, link)
+            if bid < 0 or (bid not in set(self.layout.robot_bodies.tolist())):
+                raise KeyError(f"link_pose: {link!r} is not a robot link of the model")
+            self._links[link] = bid
+        self._refresh()
+        b = self._links[link]
+        return np.concatenate([self._xpos[:, b], self._xquat[:, b]], axis=1)
+
+    def contact_flags(self) -> np.ndarray:
+        self._refresh()
+        return self._sensordata[:, self.layout.contact_sensor_adr] > 0
+
+    def contacts(self, env_id: int) -> Contacts:
+        i = int(_ids(env_id, self.num_envs)[0])
+        m = self.models[i]
+        d = self._batch.get_data(i)
+        mujoco.mj_forward(m, d)
+        L = self.layout
+        link_of_body = {int(b): k for k, b in enumerate(L.contact_bodies)}
+        pts, nrm, frc, lnk = [], [], [], []
+        f6 = np.zeros(6)
+        for c in range(d.ncon):
+            con = d.contact[c]
+            b1, b2 = int(m.geom_bodyid[con.geom1]), int(m.geom_bodyid[con.geom2])
+            if b2 == L.object_body and b1 in link_of_body:
+                sign, link = 1.0, link_of_body[b1]
+            elif b1 == L.object_body and b2 in link_of_body:
+                sign, link = -1.0, link_of_body[b2]
+            else:
+                continue
+            mujoco.mj_contactForce(m, d, c, f6)
+            pts.append(np.array(con.pos))
+            nrm.append(sign * np.array(con.frame[:3]))   # frame row 0: normal from geom1 to geom2
+            frc.append(max(f6[0], 0.0))
+            lnk.append(link)
+        if not pts:
+            return Contacts(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0, dtype=np.int64))
+        return Contacts(np.array(pts), np.array(nrm), np.array(frc), np.array(lnk, dtype=np.int64))
+
+    def faults(self) -> np.ndarray:
+        return self._fault.copy()
+
+    # ----------------------------------------------------------- objects
+    def apply_object_velocity(self, env_ids, delta) -> None:
+        ids = _ids(env_ids, self.num_envs)
+        delta = _rows(delta, len(ids), 6, "apply_object_velocity(delta)")
+        _, vel = self.object_state()
+        L = self.layout
+        quat = self._qpos[ids, L.object_qpos + 3:L.object_qpos + 7]
+        self._qvel[ids, L.object_dof:L.object_dof + 6] = self._to_joint_velocity(quat, vel[ids] + delta)
+
+    def set_object(self, env_ids, object_index, scale=None) -> None:
+        ids = _ids(env_ids, self.num_envs)
+        idx = np.atleast_1d(np.asarray(object_index, dtype=np.int64))
+        sc = np.ones(len(ids)) if scale is None else np.atleast_1d(np.asarray(scale, dtype=float))
+        if idx.shape != ids.shape or sc.shape != ids.shape:
+            raise ValueError(f"set_object: object_index and scale must have shape {ids.shape}")
+        if idx.size and (idx.min() < 0 or idx.max() >= len(self.scene.objects)):
+            raise IndexError(f"set_object: object_index must be in [0, {len(self.scene.objects)})")
+        if np.any(sc <= 0):
+            raise ValueError("set_object: scale must be > 0")
+        for i, k, s in zip(ids, idx, sc):
+            self.models[i] = copy.copy(self._variant(int(k), float(s)))
+            self._object_index[i], self._object_scale[i] = k, s
+            self._write_gains(int(i))
+        self._batch.set_models(self.models)
+        self._stale = True
+
+    def set_object_mass(self, env_ids, mass) -> None:
+        ids = _ids(env_ids, self.num_envs)
+        mass = np.atleast_1d(np.asarray(mass, dtype=float))
+        if mass.shape != ids.shape or np.any(~(mass > 0)):
+            raise ValueError(f"set_object_mass: expected {ids.shape} positive masses, got {mass}")
+        b = self.layout.object_body
+        for i, mi in zip(ids, mass):
+            m = self.models[i]
+            ratio = mi / m.body_mass[b]
+            m.body_mass[b] = mi
+            m.body_inertia[b] *= ratio
+            mujoco.mj_setConst(m, self._scratch)
+        self._batch.set_models(self.models)
+
+    def set_object_friction(self, env_ids, friction) -> None:
+        ids = _ids(env_ids, self.num_envs)
+        friction = np.atleast_1d(np.asarray(friction, dtype=float))
+        if friction.shape != ids.shape or np.any(~(friction >= 0)):
+            raise ValueError(f"set_object_friction: expected {ids.shape} non-negative values, got {friction}")
+        g = self.layout.object_geom
+        for i, f in zip(ids, friction):
+            self.models[i].geom_friction[g, 0] = f
+        self._batch.set_models(self.models)
+
+    def object_mass(self) -> np.ndarray:
+        b = self.layout.object_body
+        return np.array([m.body_mass[b] for m in self.models])
+
+    def object_inertia(self) -> np.ndarray:
+        b = self.layout.object_body
+        return np.array([m.body_inertia[b] for m in self.models])
+
+    def joint_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        rng = self.models[0].jnt_range[self.layout.joint_ids]
+        return rng[:, 0].copy(), rng[:, 1].copy()
+
+    def raw_step_rate(self, nstep: int) -> float:
+        """Plain `mj_step` loop on a copy of world 0's model and state (actuators do the PD: no Python per step)."""
+        if nstep < 1:
+            raise ValueError(f"raw_step_rate: nstep must be >= 1, got {nstep}")
+        m = copy.copy(self.models[0])
+        d = self._batch.get_data(0)
+        step = mujoco.mj_step
+        t0 = time.perf_counter()
+        for _ in range(nstep):
+            step(m, d)
+        return nstep / (time.perf_counter() - t0)
+
+    def object_assignment(self) -> tuple[np.ndarray, np.ndarray]:
+        """(object index, scale) of every world, (num_envs,) each."""
+        return self._object_index.copy(), self._object_scale.copy()
+
+    def close(self) -> None:
+        self._batch = None

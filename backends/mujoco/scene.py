@@ -1,0 +1,272 @@
+"""Build the MuJoCo model of one world: robot (from its URDF), table, one free object, actuators, sensors.
+
+Every world of a batch runs a model compiled here. Variants (which object, at which scale) differ
+only in parameters, never in MjData layout: every mesh object of the scene is present as an asset
+in every variant, so `mujoco.batch.Batch.set_models` accepts any mix of them.
+
+Semantics given here (see backends/base.py):
+- joint j is driven by a "general" actuator, force = g ctrl + b1 q + b2 qd with g = kp, b1 = -kp,
+  b2 = -kd, so ctrl = q_cmd + (kd / kp) qd_cmd gives tau = kp (q_cmd - q) + kd (qd_cmd - qd)
+  (the backend maps commands to ctrl, and handles kp = 0);
+- gravity compensation: every robot body has gravcomp = 1 and every actuated joint
+  actuatorgravcomp = true, so the robot's own gravity torque is added to the actuator force and
+  the total, PD + tau_g, is clipped at the joint to the spec's effort (the joint's actuatorfrcrange);
+- the object's geom has contact priority 1: its friction is the friction of all its contacts;
+- one contact sensor per hand contact link counts that link's contacts with the object body.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from bgr.objects.mesh import convex_hull, rest_height
+from bgr.scene import SceneSpec
+
+OBJECT_BODY = "bgr_object"
+OBJECT_GEOM = "bgr_object_geom"
+OBJECT_JOINT = "bgr_object_free"
+TABLE_GEOM = "bgr_table"
+MOUNT_FRAME = "bgr_mount"
+MESH_STORE = "bgr_mesh_store"
+OBJECT_ANCHOR = "bgr_object_anchor"
+
+_GEOM_TYPES = {
+    "box": mujoco.mjtGeom.mjGEOM_BOX,
+    "sphere": mujoco.mjtGeom.mjGEOM_SPHERE,
+    "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER,
+    "capsule": mujoco.mjtGeom.mjGEOM_CAPSULE,
+    "ellipsoid": mujoco.mjtGeom.mjGEOM_ELLIPSOID,
+    "mesh": mujoco.mjtGeom.mjGEOM_MESH,
+}
+
+
+def contact_sensor_name(link: str) -> str:
+    return f"bgr_contact_{link}"
+
+
+def mesh_asset_name(object_index: int) -> str:
+    return f"bgr_objmesh_{object_index}"
+
+
+def actuator_name(joint: str) -> str:
+    return f"bgr_act_{joint}"
+
+
+def pd_actuator_params(kp: np.ndarray, kd: np.ndarray):
+    """Actuator gain, bias terms and command map of the PD servo tau = kp (q_cmd - q) + kd (qd_cmd - qd).
+
+    Returns (gain, bias_q, bias_qd, ctrl_q, ctrl_qd): the actuator force is gain ctrl + bias_q q +
+    bias_qd qd with ctrl = ctrl_q q_cmd + ctrl_qd qd_cmd. kp > 0: gain kp, ctrl = q_cmd + kd/kp qd_cmd;
+    kp = 0 < kd: gain kd, ctrl = qd_cmd; kp = kd = 0: no force.
+    """
+    kp, kd = np.asarray(kp, dtype=float), np.asarray(kd, dtype=float)
+    pos = kp > 0
+    vel = ~pos & (kd > 0)
+    gain = np.where(pos, kp, np.where(vel, kd, 0.0))
+    ctrl_q = np.where(pos, 1.0, 0.0)
+    ctrl_qd = np.where(pos, kd / np.where(pos, kp, 1.0), np.where(vel, 1.0, 0.0))
+    return gain, -kp, -kd, ctrl_q, ctrl_qd
+
+
+def _quat_pitch(pitch: float) -> np.ndarray:
+    """wxyz quaternion of a rotation by `pitch` about world y."""
+    return np.array([np.cos(pitch / 2), 0.0, np.sin(pitch / 2), 0.0])
+
+
+def _robot_spec(scene: SceneSpec) -> mujoco.MjSpec:
+    """The robot's composed URDF as an MjSpec, with the spec's joint parameters applied."""
+    from bgr.robot.urdf import composed_urdf  # the robot description layer (simulator-free)
+
+    robot = scene.robot
+    urdf = composed_urdf(robot)
+    path = Path(urdf) if isinstance(urdf, (str, Path)) and Path(str(urdf)).suffix == ".urdf" else None
+    if path is not None:
+        if not path.is_file():
+            raise FileNotFoundError(f"robot {robot.name!r}: composed URDF {path} not found")
+        spec = mujoco.MjSpec.from_file(str(path))
+        spec.meshdir = str(path.parent)
+        spec.compiler.meshdir = str(path.parent)
+    else:
+        spec = mujoco.MjSpec.from_string(str(urdf))
+        spec.compiler.meshdir = str(Path(robot.source).parent)
+    spec.compiler.fusestatic = False      # keep every URDF link a body: contact links, palm frame
+    spec.compiler.discardvisual = False
+    spec.discard_visual()                 # visual geoms and their meshes, before the scene adds its own
+    names = {j.name for j in spec.joints}
+    for group in (robot.arm, robot.hand.group):
+        for k, jname in enumerate(group.joints):
+            if jname not in names:
+                raise ValueError(f"robot {robot.name!r}: joint {jname!r} of the spec is not in the composed URDF")
+            j = spec.joint(jname)
+            if j.type not in (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE):
+                raise ValueError(f"robot {robot.name!r}: joint {jname!r} must be revolute or prismatic")
+            j.armature = float(group.armature[k])
+            j.damping = [float(group.damping[k]), 0.0, 0.0]     # linear term; no damping polynomial
+            j.frictionloss = 0.0
+            j.limited = mujoco.mjtLimited.mjLIMITED_TRUE
+            j.range = [float(group.lower[k]), float(group.upper[k])]
+            j.actgravcomp = True
+            j.actfrclimited = mujoco.mjtLimited.mjLIMITED_TRUE
+            j.actfrcrange = [-float(group.effort[k]), float(group.effort[k])]
+    for b in spec.bodies:
+        if b.name != "world":
+            b.gravcomp = 1.0
+    return spec
+
+
+def build_spec(scene: SceneSpec, object_index: int, scale: float = 1.0) -> mujoco.MjSpec:
+    """The MjSpec of one world holding `scene.objects[object_index]` scaled by `scale`."""
+    if not 0 <= object_index < len(scene.objects):
+        raise IndexError(f"object_index {object_index}: scene has {len(scene.objects)} objects")
+    if not scale > 0:
+        raise ValueError(f"scale: expected > 0, got {scale}")
+    phys = scene.physics
+    robot = scene.robot
+    # The scene is built on top of the robot's own spec (no attach: names stay the URDF's).
+    spec = _robot_spec(scene) if robot is not None else mujoco.MjSpec()
+    if robot is not None:
+        mount = spec.worldbody.add_frame(name=MOUNT_FRAME, pos=list(robot.mount_pos), quat=list(robot.mount_quat))
+        for b in list(spec.worldbody.bodies):
+            b.set_frame(mount)   # fixed base: the root links keep no joint, now placed at the mount pose
+    spec.modelname = "bgr_scene"
+    spec.compiler.fusestatic = False
+    spec.compiler.discardvisual = False   # the robot's visuals go in _robot_spec; the mesh store must stay
+    spec.compiler.autolimits = True
+    opt = spec.option
+    opt.timestep = phys.dt
+    opt.gravity = list(phys.gravity)
+    opt.iterations = int(phys.solver_iterations)
+    opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    cones = {"elliptic": mujoco.mjtCone.mjCONE_ELLIPTIC, "pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL}
+    if phys.mujoco_cone not in cones:
+        raise ValueError(f"PhysicsSpec.mujoco_cone: expected one of {sorted(cones)}, got {phys.mujoco_cone!r}")
+    opt.cone = cones[phys.mujoco_cone]
+    opt.impratio = float(phys.mujoco_impratio)
+    if phys.restitution != 0.0:
+        raise ValueError(f"PhysicsSpec.restitution: the MuJoCo backend models inelastic contacts only (0), got {phys.restitution}")
+
+    # Table: a static box whose top face passes through top_center, pitched about y.
+    t = scene.table
+    q = _quat_pitch(t.pitch)
+    normal = np.array([np.sin(t.pitch), 0.0, np.cos(t.pitch)])        # R_y(pitch) @ z
+    center = np.asarray(t.top_center, dtype=float) - t.half_extents[2] * normal
+    spec.worldbody.add_geom(
+        name=TABLE_GEOM, type=mujoco.mjtGeom.mjGEOM_BOX, size=list(t.half_extents), pos=center.tolist(),
+        quat=q.tolist(), friction=[t.friction, 0.005, 0.0001], rgba=[0.55, 0.45, 0.35, 1.0],
+    )
+
+    # Every mesh object is an asset of every variant (same MjData layout); only the used one is scaled.
+    obj = scene.objects[object_index].scaled(scale)
+    for k, o in enumerate(scene.objects):
+        if o.shape == "mesh":
+            s = obj.size[0] if k == object_index else o.size[0]
+            v, f = convex_hull(o.mesh_file, s)
+            spec.add_mesh(name=mesh_asset_name(k), uservert=v.ravel().tolist(), userface=f.ravel().tolist())
+
+    if any(o.shape == "mesh" for o in scene.objects):
+        # Every mesh asset is referenced by a non-colliding geom of a static store far below the
+        # table, otherwise the compiler drops unused meshes and variants differ in layout.
+        store = spec.worldbody.add_body(name=MESH_STORE, pos=[0.0, 0.0, -50.0])
+        for k, o in enumerate(scene.objects):
+            if o.shape == "mesh":
+                store.add_geom(name=f"{MESH_STORE}_{k}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=mesh_asset_name(k),
+                               contype=0, conaffinity=0, group=5, mass=0.0)
+
+    # Default pose (qpos0): resting upright on the table's top centre.
+    rest = np.asarray(t.top_center, dtype=float) + rest_height(obj) * normal
+    body = spec.worldbody.add_body(name=OBJECT_BODY, pos=rest.tolist(), quat=q.tolist())
+    body.add_freejoint(name=OBJECT_JOINT)
+    # A massless child makes the object body non-"simple" for every shape: MuJoCo treats a free body
+    # whose inertial frame is its own frame (primitives, not meshes) as simple, which changes MjData's
+    # layout; with the child every variant has the layout of every other.
+    body.add_body(name=OBJECT_ANCHOR)
+    geom = body.add_geom(
+        name=OBJECT_GEOM, type=_GEOM_TYPES[obj.shape], mass=obj.mass, priority=1, condim=3,
+        friction=[obj.friction, 0.005, 0.0001], rgba=list(obj.rgba),
+    )
+    if obj.shape == "mesh":
+        geom.meshname = mesh_asset_name(object_index)
+    else:
+        size = list(obj.size) + [0.0] * (3 - len(obj.size))
+        geom.size = size
+
+    if robot is not None:
+        gain, bq, bqd, _, _ = pd_actuator_params(robot.stacked("kp"), robot.stacked("kd"))
+        for k, jname in enumerate(robot.joint_names):
+            spec.add_actuator(
+                name=actuator_name(jname), target=jname, trntype=mujoco.mjtTrn.mjTRN_JOINT,
+                gaintype=mujoco.mjtGain.mjGAIN_FIXED, biastype=mujoco.mjtBias.mjBIAS_AFFINE,
+                gainprm=[gain[k]] + [0.0] * 9, biasprm=[0.0, bq[k], bqd[k]] + [0.0] * 7,
+                ctrllimited=mujoco.mjtLimited.mjLIMITED_FALSE, forcelimited=mujoco.mjtLimited.mjLIMITED_FALSE,
+            )
+        bodies = {b.name for b in spec.bodies}
+        for link in robot.hand.contact_links:
+            if link not in bodies:
+                raise ValueError(f"robot {robot.name!r}: hand contact link {link!r} is not a body of the model")
+            spec.add_sensor(
+                name=contact_sensor_name(link), type=mujoco.mjtSensor.mjSENS_CONTACT,
+                objtype=mujoco.mjtObj.mjOBJ_BODY, objname=link, reftype=mujoco.mjtObj.mjOBJ_BODY, refname=OBJECT_BODY,
+                intprm=[1 << int(mujoco.mjtConDataField.mjCONDATA_FOUND), 0, 1],   # data=found, no reduce, 1 slot
+            )
+    return spec
+
+
+def compile_world(scene: SceneSpec, object_index: int, scale: float = 1.0) -> mujoco.MjModel:
+    """Compile one world's model, with the robot spec's PD gains (ctrl = q_cmd + kd/kp qd_cmd, see pd_actuator_params)."""
+    return build_spec(scene, object_index, scale).compile()
+
+
+@dataclass(frozen=True)
+class SceneLayout:
+    """Name-mapped addresses into qpos / qvel / ctrl / sensordata, identical for every variant."""
+
+    joint_qpos: np.ndarray      # (nq,) qpos address of each spec joint, RobotSpec.joint_names order
+    joint_dof: np.ndarray       # (nq,) dof address
+    joint_ids: np.ndarray       # (nq,) joint ids
+    actuators: np.ndarray       # (nq,) actuator id of each joint
+    object_body: int
+    object_geom: int
+    object_qpos: int            # 7 values: pos, quat wxyz
+    object_dof: int             # 6 values: linear (world), angular (body frame)
+    contact_sensor_adr: np.ndarray   # (L,) sensordata address of each contact link's "found" count
+    contact_bodies: np.ndarray  # (L,) body id of each contact link
+    robot_bodies: np.ndarray    # body ids of the robot
+
+
+def scene_layout(model: mujoco.MjModel, scene: SceneSpec) -> SceneLayout:
+    """Addresses of everything the backend reads or writes, looked up by name."""
+    robot = scene.robot
+    jnames = robot.joint_names if robot else ()
+    jid = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in jnames], dtype=int)
+    if np.any(jid < 0):
+        raise ValueError(f"model lacks joints {[n for n, i in zip(jnames, jid) if i < 0]}")
+    act = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, actuator_name(n)) for n in jnames], dtype=int)
+    links = robot.hand.contact_links if robot else ()
+    sid = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, contact_sensor_name(n)) for n in links]
+    cbodies = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, n) for n in links], dtype=int)
+    for name, b in zip(links, cbodies):
+        colliding = (model.geom_bodyid == b) & ((model.geom_contype != 0) | (model.geom_conaffinity != 0))
+        if not colliding.any():
+            raise ValueError(f"robot {robot.name!r}: hand contact link {name!r} has no collision geometry, "
+                             "so it can never touch the object")
+    obj_body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, OBJECT_BODY)
+    obj_jnt = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, OBJECT_JOINT)
+    ours = {mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, n) for n in (OBJECT_BODY, OBJECT_ANCHOR, MESH_STORE)}
+    robot_bodies = np.array([b for b in range(1, model.nbody) if b not in ours], dtype=int) if robot else np.zeros(0, int)
+    return SceneLayout(
+        joint_qpos=model.jnt_qposadr[jid].astype(int) if len(jid) else np.zeros(0, int),
+        joint_dof=model.jnt_dofadr[jid].astype(int) if len(jid) else np.zeros(0, int),
+        joint_ids=jid,
+        actuators=act,
+        object_body=obj_body,
+        object_geom=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, OBJECT_GEOM),
+        object_qpos=int(model.jnt_qposadr[obj_jnt]),
+        object_dof=int(model.jnt_dofadr[obj_jnt]),
+        contact_sensor_adr=np.array([model.sensor_adr[i] for i in sid], dtype=int),
+        contact_bodies=cbodies,
+        robot_bodies=robot_bodies,
+    )

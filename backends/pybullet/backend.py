@@ -1,0 +1,322 @@
+"""The PyBullet backend: N worlds, one DIRECT client each, spread over worker processes.
+
+Semantics (see backends/base.py and docs/engines.md):
+- joints: default velocity motors disabled; before every physics step tau = pd_torque(q, qd,
+  q_cmd[k], qd_cmd[k], kp, kd, tau_g(q), effort) is applied with TORQUE_CONTROL, tau_g from
+  `calculateInverseDynamics` at zero velocity and acceleration (the robot's own gravity torque);
+- passive damping and joint limits from the spec; armature is not available (warned at build);
+- friction and restitution: per-body coefficients chosen so Bullet's products give MuJoCo's pair values;
+- worlds with a non-finite state or a joint/object faster than the thresholds in `params` are
+  flagged, keep their last valid state in every reading and are not stepped until reset.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from bgr.backends.base import Backend, Contacts
+from bgr.backends.pybullet import params
+from bgr.backends.pybullet.group import (
+    FAULT_REASONS, StateArrays, WorldGroup, state_arrays, state_layout, state_nbytes,
+)
+from bgr.backends.pybullet.workers import WorkerPool
+from bgr.backends.pybullet.world import armature_warning
+from bgr.scene import SceneSpec
+
+
+def available_cpus() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
+def robot_urdf_path(scene: SceneSpec) -> str | None:
+    """Path of the robot's composed URDF (what loadURDF reads); None without a robot."""
+    if scene.robot is None:
+        return None
+    from bgr.robot.urdf import composed_urdf  # simulator-free description layer
+
+    urdf = composed_urdf(scene.robot)
+    path = Path(str(urdf))
+    if not (path.suffix == ".urdf" and path.is_file()):
+        raise ValueError(f"robot {scene.robot.name!r}: composed_urdf returned {str(urdf)[:80]!r}; "
+                         f"the PyBullet backend needs the path of an existing .urdf file")
+    return str(path)
+
+
+def _blocks(num_envs: int, workers: int) -> list[tuple[int, int]]:
+    """Contiguous, near-equal world ranges, one per worker."""
+    edges = np.linspace(0, num_envs, workers + 1).round().astype(int)
+    return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
+
+
+class PybulletBackend(Backend):
+    """N worlds of `scene` on PyBullet; `num_threads` worker processes (0: one per available CPU, at most N)."""
+
+    name = "pybullet"
+
+    def __init__(self, scene: SceneSpec, num_envs: int, *, num_threads: int = 0, seed: int = 0,
+                 start_method: str | None = None):
+        super().__init__(scene, num_envs, num_threads=num_threads, seed=seed)
+        if num_threads < 0:
+            raise ValueError(f"num_threads: expected >= 0, got {num_threads}")
+        msg = armature_warning(scene)
+        if msg:
+            warnings.warn(msg, RuntimeWarning, stacklevel=2)
+        self._urdf = robot_urdf_path(scene)
+        robot = scene.robot
+        self.num_workers = min(num_threads or available_cpus(), self.num_envs)
+        nlinks = 0
+        if self._urdf is not None:
+            from bgr.kinematics import urdf_links
+            nlinks = len(urdf_links(self._urdf))
+        self._layout = state_layout(self.num_envs, self.nq, len(self.contact_link_names), max(nlinks, 1))
+        object_indices = np.arange(self.num_envs) % len(scene.objects)
+        self._object_index = object_indices.copy()
+        self._object_scale = np.ones(self.num_envs)
+        self._kp = np.tile(robot.stacked("kp"), (self.num_envs, 1)) if robot else np.zeros((self.num_envs, 0))
+        self._kd = np.tile(robot.stacked("kd"), (self.num_envs, 1)) if robot else np.zeros((self.num_envs, 0))
+        self._pool: WorkerPool | None = None
+        self._group: WorldGroup | None = None
+        if self.num_workers == 1:
+            self._buffer = bytearray(state_nbytes(self._layout))
+            self.state: StateArrays = state_arrays(self._buffer, self._layout)
+            self._group = WorldGroup(scene, self._urdf, object_indices, self.state)
+            engine_layout = self._group.worlds[0].layout
+        else:
+            self._buffer = mp.RawArray("b", state_nbytes(self._layout))
+            self.state = state_arrays(self._buffer, self._layout)
+            self._pool = WorkerPool(scene, self._urdf, object_indices, _blocks(self.num_envs, self.num_workers),
+                                    self._buffer, self._layout, start_method)
+            engine_layout = self._pool.call("layout", {0: ()})[0]
+        self._engine_layout = engine_layout
+        self._tracked = {robot.hand.palm.link} if robot is not None else set()
+
+    # ---------------------------------------------------------- dispatch
+    def _call(self, method: str, env_ids: np.ndarray | None, *arrays):
+        """Run WorldGroup.method on the worlds `env_ids` (None: all), arrays split along the world axis."""
+        if self._group is not None:
+            ids = np.arange(self.num_envs) if env_ids is None else env_ids
+            return getattr(self._group, method)(*((ids,) if env_ids is not None else ()), *arrays)
+        requests = {}
+        for i, (start, stop) in enumerate(self._pool.blocks):
+            if env_ids is None:
+                requests[i] = tuple(a[start:stop] for a in arrays)
+            else:
+                sel = np.flatnonzero((env_ids >= start) & (env_ids < stop))
+                if len(sel):
+                    requests[i] = (env_ids[sel] - start,) + tuple(a[sel] for a in arrays)
+        return self._pool.call(method, requests)
+
+    def _ids(self, env_ids) -> np.ndarray:
+        ids = np.asarray(env_ids)
+        if ids.dtype == np.bool_:
+            if ids.shape != (self.num_envs,):
+                raise ValueError(f"env_ids: a boolean mask must have shape ({self.num_envs},), got {ids.shape}")
+            ids = np.flatnonzero(ids)
+        ids = ids.astype(int).reshape(-1)
+        if np.any((ids < 0) | (ids >= self.num_envs)):
+            raise IndexError(f"env_ids: expected indices in [0, {self.num_envs}), got {ids.tolist()}")
+        if len(np.unique(ids)) != len(ids):
+            raise ValueError(f"env_ids: indices must be unique, got {ids.tolist()}")
+        return ids
+
+    def _rows(self, name: str, value, n: int, width: int | None) -> np.ndarray:
+        a = np.asarray(value, dtype=np.float64)
+        shape = (n,) if width is None else (n, width)
+        if a.shape != shape:
+            raise ValueError(f"{name}: expected shape {shape}, got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"{name}: expected finite values")
+        return a
+
+    # ---------------------------------------------------------- state
+    def reset(self, env_ids, q, object_pose, qd=None, object_velocity=None) -> None:
+        ids = self._ids(env_ids)
+        n = len(ids)
+        q = self._rows("reset(q)", q, n, self.nq)
+        pose = self._rows("reset(object_pose)", object_pose, n, 7)
+        if np.any(np.linalg.norm(pose[:, 3:], axis=1) < 1e-9):
+            raise ValueError("reset(object_pose): quaternion (columns 3:7) must be non-zero")
+        qd = np.zeros((n, self.nq)) if qd is None else self._rows("reset(qd)", qd, n, self.nq)
+        vel = np.zeros((n, 6)) if object_velocity is None else self._rows("reset(object_velocity)", object_velocity, n, 6)
+        if np.any(np.abs(qd) >= params.FAULT_JOINT_SPEED) or np.any(
+                np.linalg.norm(vel[:, :3], axis=1) >= params.FAULT_OBJECT_SPEED) or np.any(
+                np.linalg.norm(vel[:, 3:], axis=1) >= params.FAULT_OBJECT_SPIN):
+            raise ValueError("reset: velocities at or above the physics-fault thresholds "
+                             f"(joints {params.FAULT_JOINT_SPEED}, object {params.FAULT_OBJECT_SPEED} m/s, "
+                             f"{params.FAULT_OBJECT_SPIN} rad/s)")
+        if n:
+            self._call("reset", ids, q, pose, qd, vel)
+
+    def set_gains(self, env_ids, kp, kd) -> None:
+        ids = self._ids(env_ids)
+        kp = self._rows("set_gains(kp)", kp, len(ids), self.nq)
+        kd = self._rows("set_gains(kd)", kd, len(ids), self.nq)
+        if np.any(kp < 0) or np.any(kd < 0):
+            raise ValueError("set_gains: kp and kd must be >= 0")
+        if len(ids):
+            self._call("set_gains", ids, kp, kd)
+            self._kp[ids], self._kd[ids] = kp, kd
+
+    def step(self, q_cmd, qd_cmd) -> None:
+        q_cmd = np.asarray(q_cmd, dtype=np.float64)
+        qd_cmd = np.asarray(qd_cmd, dtype=np.float64)
+        if q_cmd.ndim != 3 or q_cmd.shape[0] != self.num_envs or q_cmd.shape[2] != self.nq:
+            raise ValueError(f"step(q_cmd): expected shape ({self.num_envs}, T, {self.nq}), got {q_cmd.shape}")
+        if qd_cmd.shape != q_cmd.shape:
+            raise ValueError(f"step(qd_cmd): expected shape {q_cmd.shape}, got {qd_cmd.shape}")
+        if not (np.all(np.isfinite(q_cmd)) and np.all(np.isfinite(qd_cmd))):
+            raise ValueError("step: joint commands must be finite")
+        if q_cmd.shape[1]:
+            self._call("step", None, q_cmd, qd_cmd)
+
+    def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.state.q.copy(), self.state.qd.copy()
+
+    def object_state(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.state.object_pose.copy(), self.state.object_vel.copy()
+
+    def link_pose(self, link: str) -> np.ndarray:
+        if self.scene.robot is None:
+            raise ValueError(f"link_pose({link!r}): the scene has no robot")
+        links = self._engine_layout.links
+        if link not in links:
+            raise KeyError(f"link_pose: {link!r} is not a robot link; links: {sorted(links)}")
+        idx = links[link]
+        if link not in self._tracked:
+            if self._group is not None:
+                self._group.track(idx)
+            else:
+                self._pool.call("track", {i: (idx,) for i in range(len(self._pool.blocks))})
+            self._tracked.add(link)
+        return self.state.links[:, idx + 1].copy()
+
+    def contact_flags(self) -> np.ndarray:
+        return self.state.flags.copy()
+
+    def contacts(self, env_id: int) -> Contacts:
+        w = int(env_id)
+        if not 0 <= w < self.num_envs:
+            raise IndexError(f"contacts: env_id {env_id} not in [0, {self.num_envs})")
+        if self._group is not None:
+            return self._group.contacts(w)
+        for i, (start, stop) in enumerate(self._pool.blocks):
+            if start <= w < stop:
+                return self._pool.call("contacts", {i: (w - start,)})[i]
+        raise AssertionError("unreachable")
+
+    def faults(self) -> np.ndarray:
+        return self.state.faults.copy()
+
+    def fault_reason(self, env_id: int) -> str:
+        """Why world `env_id` is faulted ('' if it is not)."""
+        return FAULT_REASONS[int(self.state.reason[int(env_id)])] if self.state.faults[int(env_id)] else ""
+
+    # ---------------------------------------------------------- objects
+    def apply_object_velocity(self, env_ids, delta) -> None:
+        ids = self._ids(env_ids)
+        delta = self._rows("apply_object_velocity(delta)", delta, len(ids), 6)
+        if len(ids):
+            self._call("apply_object_velocity", ids, delta)
+
+    def set_object(self, env_ids, object_index, scale=None) -> None:
+        ids = self._ids(env_ids)
+        idx = np.asarray(object_index).astype(int).reshape(-1)
+        if idx.shape != ids.shape:
+            raise ValueError(f"set_object(object_index): expected shape {ids.shape}, got {idx.shape}")
+        if np.any((idx < 0) | (idx >= len(self.scene.objects))):
+            raise IndexError(f"set_object(object_index): expected values in [0, {len(self.scene.objects)})")
+        scale = np.ones(len(ids)) if scale is None else self._rows("set_object(scale)", scale, len(ids), None)
+        if np.any(scale <= 0):
+            raise ValueError("set_object(scale): expected values > 0")
+        if len(ids):
+            self._call("set_object", ids, idx, scale)
+            self._object_index[ids], self._object_scale[ids] = idx, scale
+
+    def set_object_mass(self, env_ids, mass) -> None:
+        ids = self._ids(env_ids)
+        mass = self._rows("set_object_mass(mass)", mass, len(ids), None)
+        if np.any(mass <= 0):
+            raise ValueError("set_object_mass: masses must be > 0")
+        if len(ids):
+            self._call("set_object_mass", ids, mass)
+
+    def set_object_friction(self, env_ids, friction) -> None:
+        ids = self._ids(env_ids)
+        friction = self._rows("set_object_friction(friction)", friction, len(ids), None)
+        if np.any(friction < 0):
+            raise ValueError("set_object_friction: friction must be >= 0")
+        if len(ids):
+            self._call("set_object_friction", ids, friction)
+
+    def object_mass(self) -> np.ndarray:
+        return self.state.mass.copy()
+
+    # ---------------------------------------------------------- extras (read back from the engine)
+    def object_inertia(self) -> np.ndarray:
+        """(num_envs, 3) principal moments of inertia of the objects as Bullet holds them, kg m^2."""
+        return self.state.inertia.copy()
+
+    def object_friction(self) -> np.ndarray:
+        """(num_envs,) object friction coefficients (the bgr value, not Bullet's per-body factor)."""
+        return self.state.friction.copy()
+
+    def joint_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper joint limits (nq,) as Bullet holds them, RobotSpec.joint_names order."""
+        if self._engine_layout is None:
+            return np.zeros(0), np.zeros(0)
+        return self._engine_layout.lower.copy(), self._engine_layout.upper.copy()
+
+    def object_assignment(self) -> tuple[np.ndarray, np.ndarray]:
+        """(object index, scale) of every world, (num_envs,) each."""
+        return self._object_index.copy(), self._object_scale.copy()
+
+    def raw_step_rate(self, nstep: int) -> float:
+        """Steps/s of a plain pybullet loop on a fresh copy of world 0 in this process (see bench.py).
+
+        The copy gets world 0's object, gains and current state (joints, object pose) and holds the
+        current joint positions: the same work per step as the backend, without bgr in the loop.
+        """
+        from bgr.backends.pybullet.bench import raw_step_rate
+        from bgr.backends.pybullet.world import World
+
+        world = World(self.scene, self._urdf, int(self._object_index[0]))
+        try:
+            if self._object_scale[0] != 1.0:
+                world.set_object(int(self._object_index[0]), float(self._object_scale[0]))
+            world.set_object_mass(float(self.state.mass[0]))
+            world.set_object_friction(float(self.state.friction[0]))
+            world.set_object_state(self.state.object_pose[0], self.state.object_vel[0])
+            robot = self.scene.robot
+            if robot is None:
+                return raw_step_rate(world, *([np.zeros(0)] * 5), nstep)
+            world.set_joints(self.state.q[0], self.state.qd[0])
+            return raw_step_rate(world, self.state.q[0].copy(), self._kp[0], self._kd[0],
+                                 robot.stacked("effort"), robot.stacked("damping"), nstep)
+        finally:
+            world.close()
+
+    def engine_link_names(self) -> tuple[str, ...]:
+        """Every robot link name Bullet loaded (link_pose accepts these)."""
+        return tuple(self._engine_layout.links) if self._engine_layout is not None else ()
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.close()
+            self._pool = None
+        if self._group is not None:
+            self._group.close()
+            self._group = None
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:
+            pass

@@ -1,0 +1,241 @@
+"""The SAPIEN 3 backend: N worlds, one PhysX CPU scene each, spread over this process and worker processes.
+
+`num_threads` is the number of shards (processes, this one included) the worlds are split over:
+0 picks one per CPU core (at most one per world), 1 keeps everything in this process. Every
+state-changing call returns the shards' readouts, so the getters below answer locally.
+`pd_mode` picks how Eq. 5 reaches PhysX: "drive" (implicit joint drives, default) or "torque"
+(explicit joint forces); see world.py.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from bgr.backends.base import Backend, Contacts
+from bgr.backends.sapien.notes import warn_engine_notes
+from bgr.backends.sapien.pool import ShardPool
+from bgr.backends.sapien.shard import Snapshot
+from bgr.backends.sapien.world import PD_MODES
+from bgr.scene import SceneSpec
+
+
+def _robot_urdf(scene: SceneSpec, workdir: Path) -> str | None:
+    """Path of the robot's composed URDF without <visual> elements (SAPIEN builds render data for visuals)."""
+    if scene.robot is None:
+        return None
+    from bgr.robot.urdf import composed_urdf
+
+    robot = scene.robot
+    urdf = composed_urdf(robot, visuals=False)
+    text = str(urdf)
+    if isinstance(urdf, Path) or (not text.lstrip().startswith("<") and text.endswith(".urdf")):
+        path = Path(text)
+        if not path.is_file():
+            raise FileNotFoundError(f"robot {robot.name!r} ({robot.source}): composed URDF {path} not found")
+        return str(path.resolve())
+    path = workdir / f"{robot.name}.urdf"
+    path.write_text(text)
+    return str(path)
+
+
+def _shard_count(num_threads: int, num_envs: int) -> int:
+    if num_threads < 0:
+        raise ValueError(f"num_threads: expected 0 (one shard per core) or a positive count, got {num_threads}")
+    k = num_threads if num_threads > 0 else (os.cpu_count() or 1)
+    return max(1, min(k, num_envs))
+
+
+class SapienBackend(Backend):
+    """SAPIEN 3.0 / PhysX 5 CPU, no render system; SI joint PD with gravity compensation as explicit torques."""
+
+    name = "sapien"
+
+    def __init__(self, scene: SceneSpec, num_envs: int, *, num_threads: int = 0, seed: int = 0,
+                 pd_mode: str = "drive"):
+        super().__init__(scene, num_envs, num_threads=num_threads, seed=seed)
+        if pd_mode not in PD_MODES:
+            raise ValueError(f"pd_mode: expected one of {PD_MODES}, got {pd_mode!r}")
+        self.pd_mode = pd_mode
+        shards = _shard_count(self.num_threads, self.num_envs)
+        self.notes = warn_engine_notes(scene)
+        self._workdir = Path(tempfile.mkdtemp(prefix="bgr_sapien_"))
+        self._pool = None
+        try:
+            urdf = _robot_urdf(scene, self._workdir)
+            self._pool = ShardPool(scene, self.num_envs, shards, urdf, pd_mode)
+        except BaseException:
+            self.close()
+            raise
+        self.num_shards = self._pool.num_shards
+        n, nq, nl = self.num_envs, self.nq, len(self.contact_link_names)
+        self._q, self._qd = np.zeros((n, nq)), np.zeros((n, nq))
+        self._obj_pose, self._obj_vel = np.zeros((n, 7)), np.zeros((n, 6))
+        self._flags, self._faults = np.zeros((n, nl), dtype=bool), np.zeros(n, dtype=bool)
+        self._links: dict[str, np.ndarray] = {}
+        self._store(self._pool.call_all("snapshot"))
+
+    # -------------------------------------------------------------- helpers
+    def _store(self, snaps: list) -> None:
+        """Copy the shards' snapshots (None where a shard was not called) into the cached arrays."""
+        for s, snap in enumerate(snaps):
+            if snap is None:
+                continue
+            snap: Snapshot
+            a, b = self._pool.starts[s], self._pool.starts[s] + self._pool.sizes[s]
+            self._q[a:b], self._qd[a:b] = snap.q, snap.qd
+            self._obj_pose[a:b], self._obj_vel[a:b] = snap.obj_pose, snap.obj_vel
+            self._flags[a:b], self._faults[a:b] = snap.flags, snap.faults
+            for name, poses in snap.links.items():
+                self._links.setdefault(name, np.zeros((self.num_envs, 7)))[a:b] = poses
+
+    def _env_ids(self, env_ids) -> np.ndarray:
+        ids = np.asarray(env_ids, dtype=np.int64).reshape(-1)
+        if ids.size and (ids.min() < 0 or ids.max() >= self.num_envs):
+            raise IndexError(f"env_ids: expected values in [0, {self.num_envs}), got {ids.tolist()}")
+        if len(np.unique(ids)) != len(ids):
+            raise ValueError(f"env_ids: expected distinct worlds, got {ids.tolist()}")
+        return ids
+
+    @staticmethod
+    def _rows(name: str, x, n: int, width: int | None) -> np.ndarray:
+        a = np.asarray(x, dtype=np.float64)
+        shape = (n,) if width is None else (n, width)
+        if a.shape != shape:
+            raise ValueError(f"{name}: expected shape {shape}, got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"{name}: expected finite values")
+        return a
+
+    def _split(self, ids: np.ndarray, *arrays) -> list:
+        """Per-shard argument tuples (local ids, then each array's rows for them); None for untouched shards."""
+        shard = np.searchsorted(self._pool.starts, ids, side="right") - 1
+        out = []
+        for s in range(self.num_shards):
+            sel = np.nonzero(shard == s)[0]
+            if sel.size == 0:
+                out.append(None)
+                continue
+            local = ids[sel] - self._pool.starts[s]
+            out.append((local,) + tuple(None if a is None else a[sel] for a in arrays))
+        return out
+
+    # ---------------------------------------------------------------- state
+    def reset(self, env_ids, q, object_pose, qd=None, object_velocity=None) -> None:
+        ids = self._env_ids(env_ids)
+        n = len(ids)
+        q = self._rows("reset q", q, n, self.nq)
+        pose = self._rows("reset object_pose", object_pose, n, 7)
+        if n and np.linalg.norm(pose[:, 3:], axis=1).min() < 1e-9:
+            raise ValueError("reset object_pose: quaternions must be nonzero")
+        qd = None if qd is None else self._rows("reset qd", qd, n, self.nq)
+        vel = None if object_velocity is None else self._rows("reset object_velocity", object_velocity, n, 6)
+        self._store(self._pool.call("reset", self._split(ids, q, pose, qd, vel)))
+
+    def set_gains(self, env_ids, kp, kd) -> None:
+        ids = self._env_ids(env_ids)
+        kp = self._rows("set_gains kp", kp, len(ids), self.nq)
+        kd = self._rows("set_gains kd", kd, len(ids), self.nq)
+        if np.any(kp < 0) or np.any(kd < 0):
+            raise ValueError("set_gains: kp and kd must be >= 0")
+        self._pool.call("set_gains", self._split(ids, kp, kd))
+
+    def step(self, q_cmd, qd_cmd) -> None:
+        q_cmd = np.asarray(q_cmd, dtype=np.float64)
+        qd_cmd = np.asarray(qd_cmd, dtype=np.float64)
+        if q_cmd.ndim != 3 or q_cmd.shape[0] != self.num_envs or q_cmd.shape[2] != self.nq:
+            raise ValueError(f"step q_cmd: expected shape ({self.num_envs}, T, {self.nq}), got {q_cmd.shape}")
+        if qd_cmd.shape != q_cmd.shape:
+            raise ValueError(f"step qd_cmd: expected shape {q_cmd.shape} like q_cmd, got {qd_cmd.shape}")
+        starts, sizes = self._pool.starts, self._pool.sizes
+        args = [(q_cmd[a:a + m], qd_cmd[a:a + m]) for a, m in zip(starts, sizes)]
+        self._store(self._pool.call("step", args))
+
+    def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
+        return self._q.copy(), self._qd.copy()
+
+    def object_state(self) -> tuple[np.ndarray, np.ndarray]:
+        return self._obj_pose.copy(), self._obj_vel.copy()
+
+    def link_pose(self, link: str) -> np.ndarray:
+        if link not in self._links:
+            self._store(self._pool.call_all("watch", link))
+        return self._links[link].copy()
+
+    def contact_flags(self) -> np.ndarray:
+        return self._flags.copy()
+
+    def contacts(self, env_id: int) -> Contacts:
+        (i,) = self._env_ids([env_id])
+        s = int(np.searchsorted(self._pool.starts, i, side="right") - 1)
+        args = [None] * self.num_shards
+        args[s] = (int(i - self._pool.starts[s]),)
+        return self._pool.call("contacts", args)[s]
+
+    def faults(self) -> np.ndarray:
+        return self._faults.copy()
+
+    def _on_shard0(self, method: str, *args):
+        return self._pool.call(method, [args] + [None] * (self.num_shards - 1))[0]
+
+    def joint_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper joint limits (nq,) as PhysX holds them, read by joint name (joint_names order)."""
+        return self._on_shard0("joint_limits")
+
+    def raw_step_rate(self, nstep: int) -> float:
+        """Steps/s of a plain SAPIEN loop (inline Eq. 5 torques, set_qf, scene.step) on a copy of world 0, here."""
+        if int(nstep) < 1:
+            raise ValueError(f"raw_step_rate: nstep must be >= 1, got {nstep}")
+        return self._on_shard0("raw_step_rate", int(nstep))   # shard 0 lives in this process
+
+    # ------------------------------------------------------------- objects
+    def apply_object_velocity(self, env_ids, delta) -> None:
+        ids = self._env_ids(env_ids)
+        delta = self._rows("apply_object_velocity delta", delta, len(ids), 6)
+        self._store(self._pool.call("apply_object_velocity", self._split(ids, delta)))
+
+    def set_object(self, env_ids, object_index, scale=None) -> None:
+        ids = self._env_ids(env_ids)
+        idx = np.asarray(object_index, dtype=np.int64).reshape(-1)
+        if idx.shape != ids.shape:
+            raise ValueError(f"set_object object_index: expected {len(ids)} indices, got {idx.shape}")
+        if idx.size and (idx.min() < 0 or idx.max() >= len(self.scene.objects)):
+            raise IndexError(f"set_object object_index: expected values in [0, {len(self.scene.objects)}), "
+                             f"got {idx.tolist()}")
+        if scale is not None:
+            scale = self._rows("set_object scale", scale, len(ids), None)
+            if np.any(scale <= 0):
+                raise ValueError("set_object scale: expected factors > 0")
+        self._store(self._pool.call("set_object", self._split(ids, idx, scale)))
+
+    def set_object_mass(self, env_ids, mass) -> None:
+        ids = self._env_ids(env_ids)
+        mass = self._rows("set_object_mass mass", mass, len(ids), None)
+        if np.any(mass <= 0):
+            raise ValueError("set_object_mass: expected masses > 0 kg")
+        self._pool.call("set_object_mass", self._split(ids, mass))
+
+    def set_object_friction(self, env_ids, friction) -> None:
+        ids = self._env_ids(env_ids)
+        friction = self._rows("set_object_friction friction", friction, len(ids), None)
+        if np.any(friction < 0):
+            raise ValueError("set_object_friction: expected coefficients >= 0")
+        self._pool.call("set_object_friction", self._split(ids, friction))
+
+    def object_mass(self) -> np.ndarray:
+        return np.concatenate(self._pool.call_all("object_mass"))
+
+    def object_inertia(self) -> np.ndarray:
+        return np.concatenate(self._pool.call_all("object_inertia"))
+
+    def close(self) -> None:
+        if getattr(self, "_pool", None) is not None:
+            self._pool.close()
+            self._pool = None
+        if getattr(self, "_workdir", None) is not None:
+            shutil.rmtree(self._workdir, ignore_errors=True)
+            self._workdir = None

@@ -1,0 +1,83 @@
+"""MuJoCo's robot self-collision rule as PhysX collision groups (pure functions).
+
+MuJoCo merges links joined by fixed joints into one weld body and discards contacts inside a
+weld body and between a weld body and its parent weld body, unless the parent is the world.
+PhysX articulations only filter a link against its parent link. PhysX filters shapes A, B when
+(A.g2 & B.g2) != 0 and A.g3 == B.g3: each "ignore bit" in g2 is a clique of links that never
+collide with each other. For every weld w with parent weld p, links(w) + links(p) is such a clique
+(every pair in it is excluded by MuJoCo), and together these cliques give exactly MuJoCo's set.
+"""
+
+from __future__ import annotations
+
+from itertools import combinations
+
+WORLD = -1   # weld id of links fixed, through fixed joints, to a fixed base
+
+IGNORE_BITS = 32
+
+
+def weld_ids(parent: list[int | None], fixed: list[bool], fixed_base: bool = True) -> list[int]:
+    """Weld id of every link: the nearest ancestor-or-self reached through fixed joints only.
+
+    parent[i]: index of link i's parent (None for the root, which must come before its children);
+    fixed[i]: link i's joint to its parent is fixed (the root's entry says whether the base is fixed).
+    """
+    weld: list[int] = []
+    for i, p in enumerate(parent):
+        if p is None:
+            weld.append(WORLD if fixed_base else i)
+        else:
+            if p >= i:
+                raise ValueError(f"weld_ids: link {i}'s parent {p} must come before it")
+            weld.append(weld[p] if fixed[i] else i)
+    return weld
+
+
+def excluded_pairs(parent: list[int | None], fixed: list[bool], fixed_base: bool = True) -> set[tuple[int, int]]:
+    """Link pairs (a < b) whose contacts MuJoCo discards."""
+    weld = weld_ids(parent, fixed, fixed_base)
+    wparent = {}
+    for i, p in enumerate(parent):
+        if p is not None and weld[i] == i:
+            wparent[i] = weld[p]
+    out = set()
+    for a, b in combinations(range(len(parent)), 2):
+        wa, wb = weld[a], weld[b]
+        if wa == wb or (wparent.get(wa) == wb and wb != WORLD) or (wparent.get(wb) == wa and wa != WORLD):
+            out.add((a, b))
+    return out
+
+
+def ignore_cliques(parent: list[int | None], fixed: list[bool], fixed_base: bool = True) -> list[set[int]]:
+    """Cliques of links, one collision-ignore bit each, covering MuJoCo's excluded pairs that PhysX does not filter.
+
+    PhysX already filters parent-child link pairs, so cliques made only of such a pair are dropped.
+    """
+    weld = weld_ids(parent, fixed, fixed_base)
+    members: dict[int, set[int]] = {}
+    for i, w in enumerate(weld):
+        members.setdefault(w, set()).add(i)
+    cliques = []
+    for w, links in members.items():
+        if w == WORLD:
+            clique = set(links)
+        else:
+            p = parent[w]
+            clique = set(links) if p is None or weld[p] == WORLD else links | members[weld[p]]
+        pairs = list(combinations(sorted(clique), 2))
+        if any(parent[b] != a and parent[a] != b for a, b in pairs):
+            cliques.append(clique)
+    return cliques
+
+
+def ignore_masks(parent: list[int | None], fixed: list[bool], fixed_base: bool = True) -> list[int]:
+    """PhysX collision-group word g2 of every link (bit k set where the link is in clique k)."""
+    cliques = ignore_cliques(parent, fixed, fixed_base)
+    if len(cliques) > IGNORE_BITS:
+        raise ValueError(f"robot self-collision filter: needs {len(cliques)} ignore groups, PhysX has {IGNORE_BITS}")
+    masks = [0] * len(parent)
+    for k, clique in enumerate(cliques):
+        for i in clique:
+            masks[i] |= 1 << k
+    return masks

@@ -1,0 +1,82 @@
+"""ObjectSpec and TableSpec as PhysX collision shapes and mass properties (PhysX capsules/cylinders lie along x)."""
+
+from __future__ import annotations
+
+import numpy as np
+import sapien
+from sapien import physx
+
+from bgr.objects.mesh import convex_hull, object_inertia
+from bgr.objects.spec import ObjectSpec
+from bgr.scene import TableSpec
+
+# PhysX capsules and SAPIEN cylinders have their axis along local x; bgr's canonical axis is z.
+# A +90 degree turn about y maps the shape's x axis onto the object's z axis.
+X_TO_Z = sapien.Pose(q=[np.sqrt(0.5), 0.0, np.sqrt(0.5), 0.0])
+
+# PhysX cooks convex meshes with at most 255 vertices (it simplifies larger hulls).
+MAX_HULL_VERTICES = 255
+
+
+def ellipsoid_vertices(semi_axes, rings: int = 10, sectors: int = 24) -> np.ndarray:
+    """Points on an ellipsoid surface whose hull approximates it; poles and the +-x, +-y extremes are vertices.
+
+    PhysX has no ellipsoid; its convex hull has 2 + (rings - 1) * sectors vertices (218 by default),
+    so the extents along x, y, z are exact and no surface point is off by more than ~1.5 %.
+    """
+    a, b, c = (float(s) for s in semi_axes)
+    lat = np.pi * np.arange(1, rings) / rings                       # polar angle of the interior rings
+    lon = 2 * np.pi * np.arange(sectors) / sectors                  # sectors % 4 == 0 keeps +-x, +-y
+    st, ct = np.sin(lat)[:, None], np.cos(lat)[:, None]
+    ring = np.stack([st * np.cos(lon), st * np.sin(lon), np.broadcast_to(ct, (rings - 1, sectors))], axis=-1)
+    pts = np.vstack([[[0.0, 0.0, 1.0]], ring.reshape(-1, 3), [[0.0, 0.0, -1.0]]])
+    return pts * np.array([a, b, c])
+
+
+def object_vertices(spec: ObjectSpec) -> np.ndarray | None:
+    """Convex-hull vertices of a mesh or ellipsoid object (object frame, scaled); None for exact primitives."""
+    if spec.shape == "mesh":
+        v, _ = convex_hull(spec.mesh_file, spec.size[0])
+        return v
+    if spec.shape == "ellipsoid":
+        return ellipsoid_vertices(spec.size)
+    return None
+
+
+def object_shapes(spec: ObjectSpec, material: physx.PhysxMaterial) -> list[physx.PhysxCollisionShape]:
+    """Collision shapes of `spec` in its canonical frame (cylinder/capsule axis z, sizes as in bgr.objects.spec)."""
+    s = spec.size
+    if spec.shape == "box":
+        shape = physx.PhysxCollisionShapeBox(np.array(s, dtype=np.float32), material)
+    elif spec.shape == "sphere":
+        shape = physx.PhysxCollisionShapeSphere(float(s[0]), material)
+    elif spec.shape == "cylinder":
+        shape = physx.PhysxCollisionShapeCylinder(float(s[0]), float(s[1]), material)
+        shape.set_local_pose(X_TO_Z)
+    elif spec.shape == "capsule":
+        shape = physx.PhysxCollisionShapeCapsule(float(s[0]), float(s[1]), material)
+        shape.set_local_pose(X_TO_Z)
+    elif spec.shape in ("ellipsoid", "mesh"):
+        verts = object_vertices(spec).astype(np.float32)
+        shape = physx.PhysxCollisionShapeConvexMesh(verts, np.ones(3, dtype=np.float32), material)
+    else:  # ObjectSpec validates shapes; a new shape must be added here explicitly
+        raise ValueError(f"object {spec.name!r}: shape {spec.shape!r} has no SAPIEN collision shape")
+    return [shape]
+
+
+def set_mass_properties(body: physx.PhysxRigidBodyComponent, spec: ObjectSpec) -> None:
+    """Mass, centre of mass and principal inertia of the solid object (closed forms from bgr.objects.mesh)."""
+    inertia = object_inertia(spec)
+    body.set_mass(float(spec.mass))
+    body.set_cmass_local_pose(sapien.Pose(p=np.asarray(inertia.com, dtype=np.float32),
+                                          q=np.asarray(inertia.quat, dtype=np.float32)))
+    body.set_inertia(np.asarray(inertia.moments, dtype=np.float32))
+
+
+def table_pose(table: TableSpec) -> sapien.Pose:
+    """Pose of the table box centre: its top face passes through `top_center`, pitched about world y."""
+    half = 0.5 * table.pitch
+    q = np.array([np.cos(half), 0.0, np.sin(half), 0.0])
+    up = np.array([np.sin(table.pitch), 0.0, np.cos(table.pitch)])   # R_y(pitch) @ (0, 0, 1)
+    center = np.asarray(table.top_center, dtype=float) - table.half_extents[2] * up
+    return sapien.Pose(p=center.astype(np.float32), q=q.astype(np.float32))

@@ -1,0 +1,157 @@
+"""Training-time arm module (paper Sec. "Arm Module"): reach, engage, and a score-driven reach/lift FSM.
+
+Reach: servo the palm to the object estimate plus a fixed offset, palm facing down; engage (g_t = 1)
+once the palm is within engage_distance of that target, then freeze the target (a palm that kept
+tracking a lifting object would run away). Lift: the frozen reach pose raised to an absolute
+height. The phase follows the grasp score with hysteresis and is reversible (lift -> reach).
+"""
+
+from __future__ import annotations
+
+from abc import abstractmethod
+from dataclasses import dataclass
+from enum import IntEnum
+
+import numpy as np
+
+from bgr.arm.interface import ArmCommand, ArmInput, ArmModule
+from bgr.geometry import quat_normalize
+
+
+class Phase(IntEnum):
+    REACH = 0
+    LIFT = 1
+
+
+def next_phase(phase, score, lo: float, hi: float) -> np.ndarray:
+    """Hysteresis rule: REACH where score < lo, LIFT where score > hi, else keep phase (N,) int."""
+    if not lo < hi:
+        raise ValueError(f"next_phase: need lo < hi, got lo={lo}, hi={hi}")
+    phase = np.asarray(phase)
+    score = np.asarray(score, dtype=float)
+    if phase.shape != score.shape:
+        raise ValueError(f"next_phase: phase {phase.shape} and score {score.shape} differ")
+    return np.where(score < lo, int(Phase.REACH), np.where(score > hi, int(Phase.LIFT), phase)).astype(int)
+
+
+@dataclass(frozen=True)
+class ReachLiftConfig:
+    """Reach and lift geometry shared by the training arm modules (SI units, world frame).
+
+    reach_offset: palm target position relative to the object estimate (default: 6 cm above the
+      object centre, i.e. just above the top of a 4-9 cm object); per-world values via
+      `set_reach_offset`.
+    palm_quat: fixed palm orientation (wxyz) while reaching and lifting; the default (0, 1, 0, 0),
+      a half turn about world x, points the palm frame's +z down (palm facing the table when the
+      robot's palm frame has its normal along +z).
+    engage_distance: palm-to-reach-target distance (m) below which g_t becomes 1.
+    table_z, h_lift: the lift goal is the frozen reach pose with z = table_z + h_lift (absolute).
+    """
+
+    reach_offset: tuple[float, float, float] = (0.0, 0.0, 0.06)
+    palm_quat: tuple[float, float, float, float] = (0.0, 1.0, 0.0, 0.0)
+    engage_distance: float = 0.02
+    table_z: float = 0.0
+    h_lift: float = 0.2
+
+    def __post_init__(self) -> None:
+        if np.shape(self.reach_offset) != (3,):
+            raise ValueError(f"{type(self).__name__}.reach_offset: expected 3 numbers, got {self.reach_offset}")
+        if np.shape(self.palm_quat) != (4,) or np.linalg.norm(self.palm_quat) < 1e-9:
+            raise ValueError(f"{type(self).__name__}.palm_quat: expected a nonzero wxyz quaternion, "
+                             f"got {self.palm_quat}")
+        if not self.engage_distance > 0:
+            raise ValueError(f"{type(self).__name__}.engage_distance: must be > 0, got {self.engage_distance}")
+        if not self.h_lift > 0:
+            raise ValueError(f"{type(self).__name__}.h_lift: must be > 0, got {self.h_lift}")
+
+
+@dataclass(frozen=True)
+class TrainingArmConfig(ReachLiftConfig):
+    """ReachLiftConfig plus the score thresholds of the hysteresis (gamma_lo < gamma_hi)."""
+
+    gamma_lo: float = 0.4
+    gamma_hi: float = 0.6
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not 0.0 <= self.gamma_lo < self.gamma_hi <= 1.0:
+            raise ValueError(f"TrainingArmConfig: need 0 <= gamma_lo < gamma_hi <= 1, "
+                             f"got {self.gamma_lo}, {self.gamma_hi}")
+
+
+class ReachEngageArm(ArmModule):
+    """Reach-and-engage logic shared by TrainingArm and TimerArm; subclasses decide the phase."""
+
+    def __init__(self, num_envs: int, config: ReachLiftConfig):
+        super().__init__(num_envs)
+        self.config = config
+        N = self.num_envs
+        self._palm_quat = quat_normalize(np.asarray(config.palm_quat, dtype=float))
+        self.reach_offset = np.tile(np.asarray(config.reach_offset, dtype=float), (N, 1))
+        self.engaged = np.zeros(N, dtype=bool)
+        self.engage_time = np.full(N, np.nan)
+        self.frozen_target = np.full((N, 7), np.nan)
+        self.phase = np.full(N, int(Phase.REACH))
+
+    def set_reach_offset(self, env_ids, offset) -> None:
+        """Per-world reach offsets (palm-offset randomisation): offset (len(env_ids), 3) or (3,)."""
+        ids = self._env_ids(env_ids)
+        off = np.asarray(offset, dtype=float)
+        if off.shape not in ((3,), (len(ids), 3)):
+            raise ValueError(f"set_reach_offset(offset): expected (3,) or ({len(ids)}, 3), got {off.shape}")
+        self.reach_offset[ids] = off
+
+    def reset(self, env_ids, arm_input: ArmInput) -> None:
+        """New episode in env_ids: not engaged, REACH, no frozen target."""
+        self._check(arm_input)
+        ids = self._env_ids(env_ids)
+        self.engaged[ids] = False
+        self.engage_time[ids] = np.nan
+        self.frozen_target[ids] = np.nan
+        self.phase[ids] = int(Phase.REACH)
+
+    def live_reach_target(self, arm_input: ArmInput) -> np.ndarray:
+        """(N, 7) object estimate + reach offset, fixed palm orientation."""
+        pos = arm_input.object_estimate + self.reach_offset
+        return np.concatenate([pos, np.broadcast_to(self._palm_quat, (self.num_envs, 4))], axis=1)
+
+    def _update_engage(self, arm_input: ArmInput) -> np.ndarray:
+        """Engage (and freeze the target) where the palm reached it; returns the reach pose (N, 7)."""
+        live = self.live_reach_target(arm_input)
+        dist = np.linalg.norm(arm_input.palm_pose[:, :3] - live[:, :3], axis=1)
+        new = ~self.engaged & (dist < self.config.engage_distance)
+        self.engaged |= new
+        self.frozen_target[new] = live[new]
+        self.engage_time[new] = arm_input.time[new]
+        return np.where(self.engaged[:, None], self.frozen_target, live)
+
+    def lift_target(self, reach_pose: np.ndarray) -> np.ndarray:
+        """The reach pose with its z set to table_z + h_lift."""
+        lift = reach_pose.copy()
+        lift[:, 2] = self.config.table_z + self.config.h_lift
+        return lift
+
+    @abstractmethod
+    def _decide_phase(self, arm_input: ArmInput) -> np.ndarray:
+        """Phase (N,) int for this step (applied only to engaged worlds)."""
+
+    def act(self, arm_input: ArmInput) -> ArmCommand:
+        """Engage update, then phase (never LIFT before engaging), then the palm target of that phase."""
+        self._check(arm_input)
+        reach = self._update_engage(arm_input)
+        self.phase = np.where(self.engaged, self._decide_phase(arm_input), int(Phase.REACH)).astype(int)
+        target = np.where((self.phase == Phase.LIFT)[:, None], self.lift_target(reach), reach)
+        return ArmCommand(palm_target=target, engage=self.engaged.copy())
+
+
+class TrainingArm(ReachEngageArm):
+    """The paper's training-time arm: the grasp score selects reach/lift through next_phase."""
+
+    def __init__(self, num_envs: int, config: TrainingArmConfig = TrainingArmConfig()):
+        if not isinstance(config, TrainingArmConfig):
+            raise TypeError(f"TrainingArm(config): expected TrainingArmConfig, got {type(config).__name__}")
+        super().__init__(num_envs, config)
+
+    def _decide_phase(self, arm_input: ArmInput) -> np.ndarray:
+        return next_phase(self.phase, arm_input.score, self.config.gamma_lo, self.config.gamma_hi)

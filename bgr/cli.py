@@ -1,0 +1,109 @@
+"""The `bgr` command line: robots, backends, evaluation and benchmarks."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+
+def _backend_arg(parser: argparse.ArgumentParser, default: str = "mujoco") -> None:
+    parser.add_argument("--backend", default=default,
+                        help="physics engine (see `bgr backends`); default: %(default)s")
+
+
+def _check_backend(name: str) -> None:
+    from bgr.backends import BackendUnavailable, backend_class
+
+    try:
+        backend_class(name)
+    except BackendUnavailable as err:
+        raise SystemExit(f"bgr: error: {err}") from None
+
+
+def _robot_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--robot", default="default",
+                        help="robot YAML file, or the name of a packaged robot; default: %(default)s")
+    parser.add_argument("--asset-dir", type=Path, default=None,
+                        help="folder that `asset://` paths in the robot YAML refer to (else $BGR_ASSET_DIR)")
+
+
+def cmd_robots_check(args: argparse.Namespace) -> int:
+    from bgr.robot.loader import load_robot
+    from bgr.robot.spec import RobotSpecError
+    from bgr.robot.summary import robot_summary
+
+    try:
+        spec = load_robot(args.file, asset_dir=args.asset_dir)
+    except RobotSpecError as err:
+        print(f"bgr: error: {err}", file=sys.stderr)
+        return 2
+    print(robot_summary(spec))
+    return 0
+
+
+def cmd_backends(args: argparse.Namespace) -> int:
+    from bgr.backends import available_backends, registered_backends
+
+    available = set(available_backends())
+    for name in registered_backends():
+        print(f"{name:10s} {'installed' if name in available else 'not installed'}")
+    return 0
+
+
+def cmd_eval(args: argparse.Namespace) -> int:
+    _check_backend(args.backend)
+    from bgr.evaluate import run_eval_cli
+
+    return run_eval_cli(args)
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    _check_backend(args.backend)
+    from bgr.benchmark import run_bench_cli
+
+    return run_bench_cli(args)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="bgr", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    robots = sub.add_parser("robots", help="inspect robot YAML files")
+    robots_sub = robots.add_subparsers(dest="robots_command", required=True)
+    check = robots_sub.add_parser("check", help="validate a robot YAML and print a summary")
+    check.add_argument("file", help="robot YAML file, or the name of a packaged robot (e.g. default)")
+    check.add_argument("--asset-dir", type=Path, default=None)
+    check.set_defaults(func=cmd_robots_check)
+
+    backends = sub.add_parser("backends", help="list physics backends and whether they are installed")
+    backends.set_defaults(func=cmd_backends)
+
+    ev = sub.add_parser("eval", help="evaluate a policy with the paper's protocol")
+    _backend_arg(ev)
+    _robot_args(ev)
+    ev.add_argument("--policy", default="scripted", help="scripted, or a checkpoint file; default: %(default)s")
+    ev.add_argument("--episodes", type=int, default=50)
+    ev.add_argument("--seed", type=int, default=0)
+    ev.add_argument("--num-envs", type=int, default=0, help="parallel worlds (0: one per episode, at most 64)")
+    ev.add_argument("--threads", type=int, default=0, help="engine threads/workers (0: all cores)")
+    ev.add_argument("--out", type=Path, default=None, help="write DIR/results.json")
+    ev.set_defaults(func=cmd_eval)
+
+    bench = sub.add_parser("bench", help="physics and environment throughput against the raw engine loop")
+    _backend_arg(bench)
+    _robot_args(bench)
+    bench.add_argument("--num-envs", type=int, default=32)
+    bench.add_argument("--seconds", type=float, default=3.0, help="approximate time per measurement")
+    bench.add_argument("--out", type=Path, default=None, help="write DIR/bench.json")
+    bench.set_defaults(func=cmd_bench)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return int(args.func(args) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

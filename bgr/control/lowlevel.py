@@ -1,0 +1,168 @@
+"""Low-level controller (paper Sec. "Low-Level Velocity Controller"): palm target + hand targets -> joint commands.
+
+Once per policy step it turns the arm's palm target into arm joint commands (pose error ->
+bounded twist -> damped least-squares IK -> integration from the previous arm command, with
+velocity and joint-limit clipping) and the hand's q_tgt into hand commands (Eq. 4 velocity field,
+integrated from the previous hand command), for the T physics steps until the next policy step.
+The PD servo of Eq. 5 (bgr.control.pd) tracks these commands inside the backend.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from bgr.arm.interface import ArmCommand
+from bgr.control._shapes import per_world
+from bgr.control.ik import arm_command_sequence, dls_ik
+from bgr.control.twist import bounded_twist, pose_error
+from bgr.control.velocity_field import integrate_command
+from bgr.geometry import mat_to_pose
+from bgr.kinematics import SerialChain
+
+_ERROR_SOURCES = ("measured", "command")
+
+
+@dataclass(frozen=True)
+class LowLevelConfig:
+    """Rates and bounds of the low-level controller (SI units).
+
+    dt: physics step (s); nstep: physics steps per policy step (the paper: 4 ms, 21 steps).
+    max_linear (m/s), max_angular (rad/s): palm twist bounds; linear_slowdown (m), angular_slowdown
+    (rad): distances within which the twist shrinks linearly to zero. damping: DLS lambda.
+    error_source: "measured" computes the palm error and Jacobian at the measured arm q (closes
+    the loop on the real palm); "command" at the previous arm command (pure feed-forward, cannot
+    wind up when the arm is blocked).
+    """
+
+    dt: float = 0.004
+    nstep: int = 21
+    max_linear: float = 0.3
+    max_angular: float = 1.0
+    linear_slowdown: float = 0.05
+    angular_slowdown: float = 0.3
+    damping: float = 0.05
+    error_source: str = "measured"
+
+    def __post_init__(self) -> None:
+        for name in ("dt", "max_linear", "max_angular", "linear_slowdown", "angular_slowdown"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"LowLevelConfig.{name}: must be > 0, got {getattr(self, name)}")
+        if int(self.nstep) != self.nstep or self.nstep < 1:
+            raise ValueError(f"LowLevelConfig.nstep: must be a positive integer, got {self.nstep}")
+        if not self.damping >= 0:
+            raise ValueError(f"LowLevelConfig.damping: must be >= 0, got {self.damping}")
+        if self.error_source not in _ERROR_SOURCES:
+            raise ValueError(f"LowLevelConfig.error_source: expected one of {_ERROR_SOURCES}, "
+                             f"got {self.error_source!r}")
+
+
+def arm_joint_velocity(chain: SerialChain, q_arm: np.ndarray, palm_target: np.ndarray,
+                       config: LowLevelConfig) -> np.ndarray:
+    """Joint velocity (N, n_arm) that moves the palm along the bounded twist toward palm_target."""
+    T, J = chain.fk_and_jacobian(q_arm)
+    twist = bounded_twist(pose_error(mat_to_pose(T), palm_target), config.max_linear, config.max_angular,
+                          config.linear_slowdown, config.angular_slowdown)
+    return dls_ik(J, twist, config.damping)
+
+
+class LowLevelController:
+    """Holds the previous arm and hand commands of N worlds; all computation is in pure functions.
+
+    Joint order of every q array: arm joints (chain.joint_names) then hand joints.
+    hand_v_max, hand_d: Eq. 4 parameters, scalar, (N,) per world or (N, n_hand); change them per
+    world with set_hand_speed (randomisation).
+    """
+
+    def __init__(self, chain: SerialChain, num_envs: int, n_hand: int, arm_lower, arm_upper, arm_qd_max,
+                 hand_v_max, hand_d, config: LowLevelConfig = LowLevelConfig()):
+        if int(num_envs) != num_envs or num_envs < 1:
+            raise ValueError(f"LowLevelController(num_envs): expected a positive integer, got {num_envs}")
+        if int(n_hand) != n_hand or n_hand < 0:
+            raise ValueError(f"LowLevelController(n_hand): expected a non-negative integer, got {n_hand}")
+        self.chain, self.config = chain, config
+        self.num_envs, self.n_arm, self.n_hand = int(num_envs), chain.dof, int(n_hand)
+        na = self.n_arm
+        self.arm_lower = self._per_joint(arm_lower, na, "arm_lower")
+        self.arm_upper = self._per_joint(arm_upper, na, "arm_upper")
+        self.arm_qd_max = self._per_joint(arm_qd_max, na, "arm_qd_max")
+        if np.any(self.arm_lower > self.arm_upper):
+            raise ValueError("LowLevelController: arm_lower > arm_upper for some joint")
+        self.hand_v_max = np.array(per_world(hand_v_max, self.num_envs, self.n_hand, "hand_v_max"))
+        self.hand_d = np.array(per_world(hand_d, self.num_envs, self.n_hand, "hand_d"))
+        self.q_cmd = np.full((self.num_envs, self.nq), np.nan)
+
+    @property
+    def nq(self) -> int:
+        return self.n_arm + self.n_hand
+
+    @staticmethod
+    def _per_joint(x, n: int, name: str) -> np.ndarray:
+        a = np.asarray(x, dtype=float)
+        if a.ndim == 0:
+            a = np.full(n, float(a))
+        if a.shape != (n,):
+            raise ValueError(f"LowLevelController({name}): expected a scalar or shape ({n},), got {a.shape}")
+        return a
+
+    def _ids(self, env_ids) -> np.ndarray:
+        if env_ids is None:
+            return np.arange(self.num_envs)
+        ids = np.asarray(env_ids)
+        ids = np.flatnonzero(ids) if ids.dtype == bool else ids.reshape(-1).astype(int)
+        if ids.size and (ids.min() < 0 or ids.max() >= self.num_envs):
+            raise ValueError(f"LowLevelController: env_ids must be in [0, {self.num_envs})")
+        return ids
+
+    def reset(self, env_ids, q) -> None:
+        """Set the previous commands of worlds env_ids (None = all) to q (len(env_ids), nq), e.g. the reset state."""
+        ids = self._ids(env_ids)
+        q = np.asarray(q, dtype=float)
+        if q.shape != (len(ids), self.nq):
+            raise ValueError(f"LowLevelController.reset(q): expected shape {(len(ids), self.nq)}, got {q.shape}")
+        self.q_cmd[ids] = q
+
+    def set_hand_speed(self, env_ids, v_max, d) -> None:
+        """Per-world Eq. 4 parameters for worlds env_ids: scalars, (len,) or (len, n_hand)."""
+        ids = self._ids(env_ids)
+        self.hand_v_max[ids] = per_world(v_max, len(ids), self.n_hand, "set_hand_speed(v_max)")
+        self.hand_d[ids] = per_world(d, len(ids), self.n_hand, "set_hand_speed(d)")
+
+    def step(self, arm_command: ArmCommand, hand_q_tgt, q_arm) -> tuple[np.ndarray, np.ndarray]:
+        """Commands for the next nstep physics steps: (q_cmd_seq, qd_cmd_seq), each (N, nstep, nq).
+
+        arm_command: its palm_target (N, 7) is tracked (its engage signal acts on the hand through
+        hand_targets); hand_q_tgt (N, n_hand); q_arm (N, n_arm) measured arm joint positions.
+        """
+        if not isinstance(arm_command, ArmCommand):
+            raise TypeError(f"LowLevelController.step(arm_command): expected ArmCommand, "
+                            f"got {type(arm_command).__name__}")
+        palm_target = arm_command.palm_target
+        if palm_target.shape[0] != self.num_envs:
+            raise ValueError(f"LowLevelController.step: ArmCommand has {palm_target.shape[0]} worlds, "
+                             f"controller {self.num_envs}")
+        if np.isnan(self.q_cmd).any():
+            raise RuntimeError("LowLevelController.step: reset() every world before the first step")
+        N, na, nh, cfg = self.num_envs, self.n_arm, self.n_hand, self.config
+        q_arm = np.asarray(q_arm, dtype=float)
+        if q_arm.shape != (N, na):
+            raise ValueError(f"LowLevelController.step(q_arm): expected shape {(N, na)}, got {q_arm.shape}")
+        hand_q_tgt = np.asarray(hand_q_tgt, dtype=float)
+        if hand_q_tgt.shape != (N, nh):
+            raise ValueError(f"LowLevelController.step(hand_q_tgt): expected shape {(N, nh)}, "
+                             f"got {hand_q_tgt.shape}")
+        arm_prev, hand_prev = self.q_cmd[:, :na], self.q_cmd[:, na:]
+        q_lin = q_arm if cfg.error_source == "measured" else arm_prev
+        qd_arm = arm_joint_velocity(self.chain, q_lin, palm_target, cfg)
+        arm_q, arm_qd = arm_command_sequence(arm_prev, qd_arm, cfg.dt, cfg.nstep, self.arm_lower,
+                                             self.arm_upper, self.arm_qd_max)
+        if nh:
+            hand_q, hand_qd = integrate_command(hand_prev, hand_q_tgt, self.hand_v_max, self.hand_d,
+                                                cfg.dt, cfg.nstep)
+        else:
+            hand_q = hand_qd = np.zeros((N, cfg.nstep, 0))
+        q_seq = np.concatenate([arm_q, hand_q], axis=2)
+        qd_seq = np.concatenate([arm_qd, hand_qd], axis=2)
+        self.q_cmd = q_seq[:, -1].copy()
+        return q_seq, qd_seq

@@ -1,0 +1,327 @@
+"""The grasp-and-lift task as a batched TorchRL environment over any registered backend.
+
+Per policy step (84 ms): the policy's action (n hand targets + 1 score, all in [-1, 1]) becomes
+q_tgt through Eq. 1 and the engage override; the arm module turns the score into a palm target;
+the low-level controller expands both into 21 physics-step commands (Eq. 4, DLS IK); the backend
+steps; rewards and the teacher, critic and student observations are read back.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Binary, Bounded, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+from bgr.arm.fsm import Phase, TrainingArm
+from bgr.arm.timer import TimerArm
+from bgr.arm.interface import ArmInput, ArmModule
+from bgr.backends import make_backend
+from bgr.backends.base import Backend
+from bgr.control.lowlevel import LowLevelConfig, LowLevelController
+from bgr.control.synergy import SynergyBasis
+from bgr.geometry import mat_to_pose, quat_apply, quat_conj, quat_mul
+from bgr.hand.history import JointHistory
+from bgr.hand.targets import hand_targets, score_from_action, split_action
+from bgr.kinematics import palm_chain
+from bgr.objects.library import default_objects
+from bgr.objects.mesh import object_extent, rest_height
+from bgr.objects.spec import ObjectSpec
+from bgr.robot.loader import load_robot
+from bgr.robot.spec import RobotSpec
+from bgr.scene import SceneSpec
+from bgr.tasks import rewards
+from bgr.tasks.grasp_lift import EpisodeDraw, GraspLiftConfig, draw_episodes
+
+OBS_KEYS = ("observation", "critic_observation", "student_observation")
+
+
+def yaw_quat(yaw: np.ndarray) -> np.ndarray:
+    """wxyz quaternions of rotations by `yaw` about world z."""
+    return np.stack([np.cos(yaw / 2), np.zeros_like(yaw), np.zeros_like(yaw), np.sin(yaw / 2)], axis=-1)
+
+
+@dataclass
+class EpisodeState:
+    """Per-world quantities fixed at reset: the object estimate, the lift goal, the rest height."""
+
+    object_estimate: np.ndarray   # (N, 3) estimated top centre of the object
+    goal: np.ndarray              # (N, 3) object position to hold (p_goal)
+    z_rest: np.ndarray            # (N,) settled object height
+    steps: np.ndarray             # (N,) policy steps since reset
+
+
+class GraspLiftEnv(EnvBase):
+    """Batched grasp-and-lift environment, batch_size [num_envs].
+
+    Observation keys: "observation" (teacher: contact flags, object in palm frame, hand q),
+    "critic_observation" (teacher + object world position and velocity), "student_observation"
+    (H frames of hand q and q - q_cmd), plus "grasp_score", "engage", "lifting", "physics_fault"
+    and the reward terms under "reward_terms". Action: n hand targets then the score, in [-1, 1].
+    """
+
+    batch_locked = True
+
+    def __init__(
+        self,
+        backend: str | Backend = "mujoco",
+        robot: str | RobotSpec = "default",
+        objects: tuple[ObjectSpec, ...] | None = None,
+        num_envs: int = 16,
+        config: GraspLiftConfig = GraspLiftConfig(),
+        arm: ArmModule | str = "training",
+        lift_delay: float = 5.0,
+        synergy: SynergyBasis | None = None,
+        seed: int = 0,
+        num_threads: int = 0,
+        asset_dir=None,
+        object_sequence: np.ndarray | None = None,
+        device: str | torch.device = "cpu",
+    ):
+        super().__init__(device=device, batch_size=torch.Size([num_envs]))
+        if isinstance(backend, Backend):
+            self.backend = backend
+            if backend.num_envs != num_envs:
+                raise ValueError(f"num_envs={num_envs} but the given backend has {backend.num_envs} worlds")
+            self.scene = backend.scene
+        else:
+            spec = robot if isinstance(robot, RobotSpec) else load_robot(robot, asset_dir=asset_dir)
+            self.scene = SceneSpec(robot=spec, objects=tuple(objects or default_objects()))
+            self.backend = make_backend(backend, self.scene, num_envs, num_threads=num_threads, seed=seed)
+        if self.scene.robot is None:
+            raise ValueError("GraspLiftEnv needs a scene with a robot")
+        self.robot = self.scene.robot
+        self.cfg = config
+        self.num_envs = num_envs
+        self.object_sequence = None if object_sequence is None else np.asarray(object_sequence, dtype=np.int64)
+        self._episodes_started = 0
+        hand = self.robot.hand
+        self.n_hand = hand.group.dof
+        self.synergy = synergy
+        self.policy_dt = config.policy_dt(self.scene)
+        self.max_steps = config.max_policy_steps(self.scene)
+        self.table_z = float(self.scene.table.top_center[2])
+
+        self.chain = palm_chain(self.robot)
+        home_palm = mat_to_pose(self.chain.fk(self.robot.arm_home[None]))[0]
+        self.palm_quat = np.asarray(config.palm_quat if config.palm_quat is not None else home_palm[3:])
+        self.arm = self._make_arm(arm, lift_delay)
+        self.controller = LowLevelController(
+            self.chain, num_envs, self.n_hand, self.robot.arm.lower, self.robot.arm.upper,
+            arm_qd_max=1.5, hand_v_max=hand.v_max, hand_d=hand.slow_down_distance,
+            config=LowLevelConfig(dt=self.scene.physics.dt, nstep=config.physics_steps_per_policy))
+        self.history = JointHistory(num_envs, config.history, self.n_hand)
+        self.kp0, self.kd0 = self.robot.stacked("kp"), self.robot.stacked("kd")
+        self.object_index = np.zeros(num_envs, dtype=np.int64)   # index into scene.objects, per world
+        self.episode = EpisodeState(np.zeros((num_envs, 3)), np.zeros((num_envs, 3)), np.zeros(num_envs),
+                                    np.zeros(num_envs, dtype=np.int64))
+        self.last = {"score": np.zeros(num_envs), "engage": np.zeros(num_envs, bool)}
+        self._rng = np.random.default_rng(seed)
+        self._make_specs()
+
+    def _make_arm(self, arm: ArmModule | str, lift_delay: float) -> ArmModule:
+        """An arm module instance, or one of the built-ins: "training" (score FSM) or "timer"."""
+        if isinstance(arm, ArmModule):
+            if arm.num_envs != self.num_envs:
+                raise ValueError(f"arm module has {arm.num_envs} worlds, env {self.num_envs}")
+            return arm
+        if arm == "training":
+            return TrainingArm(self.num_envs, self.cfg.arm_config(self.table_z, self.palm_quat))
+        if arm == "timer":
+            return TimerArm(self.num_envs, self.cfg.arm_config(self.table_z, self.palm_quat, lift_delay=lift_delay))
+        raise ValueError(f"arm: expected an ArmModule, 'training' or 'timer', got {arm!r}")
+
+    # ------------------------------------------------------------------ specs
+    def _make_specs(self) -> None:
+        N, n, L = self.num_envs, self.n_hand, len(self.robot.hand.contact_links)
+        H = self.cfg.history
+        b = (N,)
+        self.observation_spec = Composite(
+            observation=Unbounded(shape=(*b, L + 3 + n), dtype=torch.float32),
+            critic_observation=Unbounded(shape=(*b, L + 3 + n + 9), dtype=torch.float32),
+            student_observation=Unbounded(shape=(*b, 2 * H * n), dtype=torch.float32),
+            grasp_score=Bounded(low=0.0, high=1.0, shape=(*b, 1), dtype=torch.float32),
+            engage=Binary(n=1, shape=(*b, 1), dtype=torch.bool),
+            lifting=Binary(n=1, shape=(*b, 1), dtype=torch.bool),
+            physics_fault=Binary(n=1, shape=(*b, 1), dtype=torch.bool),
+            object_position=Unbounded(shape=(*b, 3), dtype=torch.float32),
+            goal_position=Unbounded(shape=(*b, 3), dtype=torch.float32),
+            reward_terms=Composite(
+                coverage=Unbounded(shape=(*b, 1), dtype=torch.float32),
+                height=Unbounded(shape=(*b, 1), dtype=torch.float32),
+                hold=Unbounded(shape=(*b, 1), dtype=torch.float32),
+                shape=b,
+            ),
+            shape=b,
+        )
+        self.action_spec = Bounded(low=-1.0, high=1.0, shape=(*b, n + 1), dtype=torch.float32)
+        self.reward_spec = Unbounded(shape=(*b, 1), dtype=torch.float32)
+        self.full_done_spec = Composite(
+            done=Binary(n=1, shape=(*b, 1), dtype=torch.bool),
+            terminated=Binary(n=1, shape=(*b, 1), dtype=torch.bool),
+            truncated=Binary(n=1, shape=(*b, 1), dtype=torch.bool),
+            shape=b,
+        )
+
+    # ------------------------------------------------------------------ seeding
+    def _set_seed(self, seed: int | None) -> None:
+        self._rng = np.random.default_rng(seed)
+
+    # ------------------------------------------------------------------ reset
+    def _draw(self, ids: np.ndarray) -> EpisodeDraw:
+        fixed = None
+        if self.object_sequence is not None:
+            k = self._episodes_started + np.arange(len(ids))
+            fixed = self.object_sequence[k % len(self.object_sequence)]
+        self._episodes_started += len(ids)
+        return draw_episodes(self._rng, len(ids), len(self.scene.objects), self.cfg, fixed)
+
+    def reset_worlds(self, ids: np.ndarray) -> None:
+        """Start new episodes in worlds `ids`: new object, pose and randomisation, robot at home."""
+        be, spec, n = self.backend, self.robot, len(ids)
+        draw = self._draw(ids)
+        be.set_object(ids, draw.object_index, draw.object_scale)
+        self.object_index[ids] = draw.object_index
+        objs = [self.scene.objects[i].scaled(s) for i, s in zip(draw.object_index, draw.object_scale)]
+        be.set_object_mass(ids, np.array([o.mass for o in objs]) * draw.mass_factor)
+        be.set_object_friction(ids, draw.friction)
+        rest = np.array([rest_height(o) for o in objs])
+        top = np.array([object_extent(o)[2] for o in objs]) - rest
+        z_rest = self.table_z + rest
+        pose = np.concatenate([draw.object_xy, z_rest[:, None], yaw_quat(draw.object_yaw)], axis=1)
+        q0 = np.tile(spec.home, (n, 1))
+        be.reset(ids, q0, pose)
+        gains = draw.gain_factor[:, None]
+        hand = spec.hand_slice
+        kp, kd = np.tile(self.kp0, (n, 1)), np.tile(self.kd0, (n, 1))
+        kp[:, hand] *= gains
+        kd[:, hand] *= np.sqrt(gains)          # keeps the damping ratio of each servo
+        be.set_gains(ids, kp, kd)
+        self.controller.reset(ids, q0)
+        self.controller.set_hand_speed(ids, spec.hand.v_max * draw.v_max_factor, spec.hand.slow_down_distance)
+        est = np.concatenate([draw.object_xy, (z_rest + top)[:, None]], axis=1)
+        self.episode.object_estimate[ids] = est
+        offset = quat_apply(self.palm_quat, np.asarray(self.cfg.reach_offset) + draw.palm_offset)   # world frame
+        reach_z = est[:, 2] + offset[:, 2]
+        self.episode.goal[ids] = np.concatenate([draw.object_xy, (z_rest + self.cfg.lift_z(self.table_z) - reach_z)[:, None]], 1)
+        self.episode.z_rest[ids] = z_rest
+        self.episode.steps[ids] = 0
+        if hasattr(self.arm, "set_reach_offset"):
+            self.arm.set_reach_offset(ids, offset)
+        self.arm.reset(ids, self._arm_input(self._palm_pose(be.joint_state()[0]), np.zeros(self.num_envs)))
+        hq = q0[:, hand]
+        self.history.reset(ids, hq, np.zeros_like(hq))
+        self.last["score"][ids] = 0.0
+        self.last["engage"][ids] = False
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        if tensordict is not None and "_reset" in tensordict.keys():
+            ids = np.flatnonzero(tensordict["_reset"].reshape(self.num_envs).cpu().numpy())
+        else:
+            ids = np.arange(self.num_envs)
+        if len(ids):
+            self.reset_worlds(ids)
+        out = self._observe(*self._rewards())
+        del out["reward"]
+        return out
+
+    # ------------------------------------------------------------------ step
+    def _palm_pose(self, q: np.ndarray) -> np.ndarray:
+        return mat_to_pose(self.chain.fk(q[:, self.robot.arm_slice]))
+
+    def _arm_input(self, palm_pose: np.ndarray, score: np.ndarray) -> ArmInput:
+        return ArmInput(palm_pose=palm_pose, object_estimate=self.episode.object_estimate.copy(),
+                        score=score, time=self.episode.steps * self.policy_dt)
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        action = tensordict["action"].detach().cpu().numpy().astype(np.float64)
+        raw, raw_score = split_action(action, self.n_hand)
+        score = score_from_action(raw_score)
+        spec, be = self.robot, self.backend
+        q, _ = be.joint_state()
+        command = self.arm.act(self._arm_input(self._palm_pose(q), score))
+        q_tgt = hand_targets(raw, command.engage, spec.hand.group.lower, spec.hand.group.upper,
+                             spec.hand.pregrasp, self.synergy, self.cfg.beta)
+        q_seq, qd_seq = self.controller.step(command, q_tgt, q[:, spec.arm_slice])
+        be.step(q_seq, qd_seq)
+        self.episode.steps += 1
+        self._disturb(command.engage)
+        self.last["score"], self.last["engage"] = score, command.engage
+        hq = be.joint_state()[0][:, spec.hand_slice]
+        self.history.push(hq, hq - self.controller.q_cmd[:, spec.hand_slice])
+        out = self._observe(*self._rewards())
+        truncated = (self.episode.steps >= self.max_steps) & ~out["terminated"].reshape(-1).numpy()
+        out["truncated"] = torch.as_tensor(truncated).reshape(-1, 1)
+        out["done"] = out["terminated"] | out["truncated"]
+        return out
+
+    def _disturb(self, engaged: np.ndarray) -> None:
+        """Random object velocity kicks (domain randomisation) in engaged worlds."""
+        r = self.cfg.randomization
+        if r.disturbance_probability <= 0:
+            return
+        hit = engaged & (self._rng.random(self.num_envs) < r.disturbance_probability)
+        ids = np.flatnonzero(hit)
+        if len(ids):
+            d = self._rng.normal(size=(len(ids), 3))
+            d *= r.disturbance_speed / np.linalg.norm(d, axis=1, keepdims=True)
+            self.backend.apply_object_velocity(ids, np.concatenate([d, np.zeros_like(d)], axis=1))
+
+    def _rewards(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        pose, _ = self.backend.object_state()
+        flags = self.backend.contact_flags()
+        c = rewards.coverage(flags, self.robot.hand.contact_weights)
+        h = rewards.height(pose[:, 2], self.episode.z_rest, self.cfg.height_cap)
+        k = rewards.hold(pose[:, :3], self.episode.goal, self.cfg.hold_tolerance)
+        return c, h, k
+
+    def _observe(self, coverage, height, hold) -> TensorDict:
+        """Observations, reward and termination of every world (truncation is set by the caller)."""
+        be, spec, N = self.backend, self.robot, self.num_envs
+        q, _ = be.joint_state()
+        pose, vel = be.object_state()
+        flags = be.contact_flags().astype(np.float64)
+        faults = be.faults()
+        palm = self._palm_pose(q)
+        rel = quat_apply(quat_conj(palm[:, 3:]), pose[:, :3] - palm[:, :3])
+        hq = q[:, spec.hand_slice]
+        teacher = np.concatenate([flags, rel, hq], axis=1)
+        critic = np.concatenate([teacher, pose[:, :3], vel], axis=1)
+        fell = pose[:, 2] < self.table_z + self.cfg.fall_height
+        terminated = faults | fell
+        cfg = self.cfg
+        reward = self.policy_dt * (cfg.coverage_weight * coverage + cfg.height_weight * height
+                                   + cfg.hold_weight * hold)
+        reward = np.where(faults, 0.0, reward)
+        phase = getattr(self.arm, "phase", np.zeros(N, int))
+        f32 = lambda x: torch.as_tensor(np.asarray(x, dtype=np.float32), device=self.device)  # noqa: E731
+        col = lambda x: f32(x).reshape(N, 1)  # noqa: E731
+        bcol = lambda x: torch.as_tensor(np.asarray(x, bool), device=self.device).reshape(N, 1)  # noqa: E731
+        return TensorDict(
+            {
+                "observation": f32(teacher),
+                "critic_observation": f32(critic),
+                "student_observation": f32(self.history.observation()),
+                "grasp_score": col(self.last["score"]),
+                "engage": bcol(self.last["engage"]),
+                "lifting": bcol(phase == int(Phase.LIFT)),
+                "physics_fault": bcol(faults),
+                "object_position": f32(pose[:, :3]),
+                "goal_position": f32(self.episode.goal),
+                "reward_terms": TensorDict({"coverage": col(coverage), "height": col(height), "hold": col(hold)},
+                                           batch_size=[N]),
+                "reward": col(reward),
+                "done": bcol(terminated),
+                "terminated": bcol(terminated),
+                "truncated": bcol(np.zeros(N, bool)),
+            },
+            batch_size=[N],
+            device=self.device,
+        )
+
+    def close(self, *, raise_if_closed: bool = True) -> None:
+        self.backend.close()
+        super().close(raise_if_closed=raise_if_closed)

@@ -1,0 +1,454 @@
+"""Load a robot YAML into a validated, immutable `RobotSpec` (schema: docs in notes/robot_yaml.md).
+
+Validation is strict: unknown or duplicate keys, wrong types or lengths, joints or links missing
+from the composed URDF, home / pre-grasp outside the limits are all `RobotSpecError`s whose message
+names the YAML file, the field path (``hand.kp[3]``, ``description[1].parent_link``) and what was
+expected. Bare names (``"default"``) resolve to the packaged ``bgr.robots/<name>.yaml``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+from importlib import resources
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+import yaml
+
+from bgr.robot.spec import (
+    DescriptionPart,
+    FrameSpec,
+    HandSpec,
+    JointGroupSpec,
+    RobotSpec,
+    RobotSpecError,
+)
+from bgr.robot.urdf import (
+    MOVING_TYPES,
+    UrdfModel,
+    composed_model,
+    matrix_to_quat,
+    read_urdf,
+    rpy_to_matrix,
+)
+
+PACKAGE = "bgr.robots"
+ASSET_SCHEME = "asset://"
+ASSET_ENV = "BGR_ASSET_DIR"
+LIMIT_TOL = 1e-9           # rad; home / pre-grasp may sit on a limit
+
+# field -> required?
+_TOP = {"name": True, "description": True, "mount": False, "arm": True, "hand": True, "limits": False}
+_PART = {"file": True, "parent_link": False, "pos": False, "rpy": False, "quat": False}
+_POSE = {"pos": False, "rpy": False, "quat": False}
+_PALM = {"link": True, "pos": False, "rpy": False, "quat": False}
+_GAINS = {"kp": True, "kd": True, "effort": False, "armature": False, "damping": False}
+_ARM = {"base_link": True, "flange_link": True, "joints": True, "home": True, **_GAINS}
+_HAND = {"joints": True, **_GAINS, "v_max": True, "slow_down_distance": True, "pregrasp": True,
+         "palm": True, "contact_links": True, "synergy": False}
+
+
+# ----------------------------------------------------------------------------- YAML
+
+
+class _StrictLoader(yaml.SafeLoader):
+    """SafeLoader that refuses duplicate keys and reads YAML 1.2 floats such as 1e-3."""
+
+
+def _construct_mapping(loader: _StrictLoader, node: yaml.MappingNode, deep: bool = False) -> dict:
+    seen: dict[Any, int] = {}
+    for key_node, _ in node.value:
+        key = loader.construct_object(key_node, deep=deep)
+        if key in seen:
+            raise yaml.constructor.ConstructorError(
+                None, None, f"duplicate key {key!r} (first on line {seen[key] + 1})", key_node.start_mark)
+        seen[key] = key_node.start_mark.line
+    return yaml.SafeLoader.construct_mapping(loader, node, deep=deep)
+
+
+_StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
+_StrictLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+    list("-+0123456789"),
+)
+
+
+# ----------------------------------------------------------------------------- resolution
+
+
+def packaged_robots() -> tuple[str, ...]:
+    """Names of the robot YAMLs shipped in bgr.robots (usable as `load_robot(name)`)."""
+    root = resources.files(PACKAGE)
+    return tuple(sorted(p.name[: -len(".yaml")] for p in root.iterdir() if p.name.endswith(".yaml")))
+
+
+def resolve_robot(path_or_name: str | os.PathLike) -> Path:
+    """The YAML file for a path, or for a bare name X the packaged bgr.robots/X.yaml."""
+    text = os.fspath(path_or_name)
+    path = Path(text).expanduser()
+    if path.is_file():
+        return path.resolve()
+    if re.fullmatch(r"[A-Za-z0-9_][A-Za-z0-9_.-]*", text) and not text.endswith((".yaml", ".yml")):
+        res = resources.files(PACKAGE) / f"{text}.yaml"
+        if res.is_file():
+            if not isinstance(res, Path):
+                raise RobotSpecError(f"packaged robot {text!r} is not a plain file ({res}); install bgr unzipped")
+            return res.resolve()
+        raise RobotSpecError(f"robot {text!r}: no such file, and no packaged robot of that name "
+                             f"(packaged: {', '.join(packaged_robots())})")
+    raise RobotSpecError(f"{text}: robot YAML file not found")
+
+
+# ----------------------------------------------------------------------------- field readers
+
+
+class _Reader:
+    """Typed field readers that raise errors naming the YAML file and the field path."""
+
+    def __init__(self, file: Path, asset_dir: Path | None, asset_origin: str):
+        self.file = file
+        self.asset_dir = asset_dir
+        self.asset_origin = asset_origin
+
+    def error(self, field: str, message: str) -> RobotSpecError:
+        return RobotSpecError(f"{self.file}: field '{field}': {message}")
+
+    def mapping(self, value: Any, field: str, schema: dict[str, bool]) -> dict:
+        if not isinstance(value, dict):
+            raise self.error(field, f"expected a mapping with keys {', '.join(schema)}, got {_kind(value)}")
+        for key in value:
+            if key not in schema:
+                sub = f"{field}.{key}" if field else str(key)
+                raise self.error(sub, f"unknown field; expected one of {', '.join(schema)}")
+        for key, required in schema.items():
+            if required and key not in value:
+                raise self.error(f"{field}.{key}" if field else key, "required field is missing")
+        return value
+
+    def string(self, value: Any, field: str) -> str:
+        if not isinstance(value, str) or not value:
+            raise self.error(field, f"expected a non-empty string, got {_kind(value)}")
+        return value
+
+    def number(self, value: Any, field: str, minimum: float | None = None, strict: bool = False) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.error(field, f"expected a number, got {_kind(value)}")
+        x = float(value)
+        if not math.isfinite(x):
+            raise self.error(field, f"expected a finite number, got {value!r}")
+        if minimum is not None and (x <= minimum if strict else x < minimum):
+            raise self.error(field, f"expected a number {'>' if strict else '>='} {minimum:g}, got {value!r}")
+        return x
+
+    def vector(self, value: Any, field: str, n: int) -> tuple[float, ...]:
+        if not isinstance(value, list) or len(value) != n:
+            raise self.error(field, f"expected a list of {n} numbers, got {_kind(value)}")
+        return tuple(self.number(v, f"{field}[{i}]") for i, v in enumerate(value))
+
+    def names(self, value: Any, field: str) -> tuple[str, ...]:
+        if not isinstance(value, list) or not value:
+            raise self.error(field, f"expected a non-empty list of names, got {_kind(value)}")
+        out = tuple(self.string(v, f"{field}[{i}]") for i, v in enumerate(value))
+        for i, name in enumerate(out):
+            if name in out[:i]:
+                raise self.error(f"{field}[{i}]", f"{name!r} is listed twice")
+        return out
+
+    def pose(self, value: dict, field: str) -> tuple[tuple[float, float, float], tuple[float, float, float, float]]:
+        """pos (default 0) and rotation from `rpy` or `quat` (wxyz, default identity) of a mapping."""
+        prefix = f"{field}." if field else ""
+        pos = self.vector(value["pos"], f"{prefix}pos", 3) if "pos" in value else (0.0, 0.0, 0.0)
+        if "rpy" in value and "quat" in value:
+            raise self.error(f"{prefix}quat", "give either rpy or quat, not both")
+        quat = (1.0, 0.0, 0.0, 0.0)
+        if "rpy" in value:
+            quat = matrix_to_quat(rpy_to_matrix(self.vector(value["rpy"], f"{prefix}rpy", 3)))
+        elif "quat" in value:
+            q = np.array(self.vector(value["quat"], f"{prefix}quat", 4))
+            norm = float(np.linalg.norm(q))
+            if abs(norm - 1.0) > 1e-3:
+                raise self.error(f"{prefix}quat", f"expected a unit quaternion [w, x, y, z], norm is {norm:.6g}")
+            quat = tuple(float(v) for v in q / norm)
+        return pos, quat
+
+    def file_path(self, value: Any, field: str) -> Path:
+        """A file named relative to the YAML's folder, absolute, or asset://rel under the asset dir."""
+        text = self.string(value, field)
+        if text.startswith(ASSET_SCHEME):
+            if self.asset_dir is None:
+                raise self.error(field, f"{text!r} lies in the asset directory, but none is set: pass "
+                                        f"asset_dir= (CLI: --asset-dir DIR) or set {ASSET_ENV}")
+            if not self.asset_dir.is_dir():
+                raise self.error(field, f"asset directory {self.asset_dir} ({self.asset_origin}) does not exist")
+            path = self.asset_dir / text[len(ASSET_SCHEME):]
+        else:
+            path = Path(text).expanduser()
+            if not path.is_absolute():
+                path = self.file.parent / path
+        if not path.is_file():
+            raise self.error(field, f"file not found: {path}")
+        return path.resolve()
+
+    def per_joint(self, value: Any, field: str, joints: Sequence[str], default: np.ndarray | None = None,
+                  minimum: float | None = None, strict: bool = False) -> tuple[np.ndarray, list[str]]:
+        """Scalar, list in joint order, or {joint: value}; returns values and each joint's field path."""
+        n = len(joints)
+        if value is None and default is not None:
+            return default.astype(float).copy(), [field] * n
+        if isinstance(value, list):
+            if len(value) != n:
+                raise self.error(field, f"expected {n} values (one per joint, in the order of joints), "
+                                        f"got {len(value)}")
+            paths = [f"{field}[{i}]" for i in range(n)]
+            return np.array([self.number(v, p, minimum, strict) for v, p in zip(value, paths)]), paths
+        if isinstance(value, dict):
+            for key in value:
+                if key not in joints:
+                    raise self.error(f"{field}.{key}", f"unknown joint; expected one of {', '.join(joints)}")
+            missing = [j for j in joints if j not in value]
+            if missing and default is None:
+                raise self.error(field, f"missing joints {missing} (give every joint, a list, or a scalar)")
+            paths = [f"{field}.{j}" for j in joints]
+            out = default.astype(float).copy() if default is not None else np.zeros(n)
+            for i, j in enumerate(joints):
+                if j in value:
+                    out[i] = self.number(value[j], paths[i], minimum, strict)
+            return out, paths
+        return np.full(n, self.number(value, field, minimum, strict)), [field] * n
+
+
+def _kind(value: Any) -> str:
+    if isinstance(value, (dict, list)):
+        return f"{type(value).__name__} of {len(value)}"
+    return f"{value!r} ({type(value).__name__})"
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a = np.array(a, dtype=float)
+    a.flags.writeable = False
+    return a
+
+
+# ----------------------------------------------------------------------------- loader
+
+
+def load_robot(path_or_name: str | os.PathLike, asset_dir: str | os.PathLike | None = None) -> RobotSpec:
+    """Read and validate a robot YAML (or packaged robot name) into a `RobotSpec`.
+
+    `asset_dir` is where ``asset://`` paths point; default: the ``BGR_ASSET_DIR`` environment variable.
+    """
+    file = resolve_robot(path_or_name)
+    if asset_dir is not None:
+        adir, origin = Path(asset_dir).expanduser(), "asset_dir argument"
+    elif os.environ.get(ASSET_ENV):
+        adir, origin = Path(os.environ[ASSET_ENV]).expanduser(), f"${ASSET_ENV}"
+    else:
+        adir, origin = None, ""
+    r = _Reader(file, adir.resolve() if adir is not None else None, origin)
+    try:
+        doc = yaml.load(file.read_text(), Loader=_StrictLoader)
+    except yaml.YAMLError as e:
+        raise RobotSpecError(f"{file}: not valid YAML: {e}") from None
+    top = r.mapping(doc, "", _TOP)
+    name = r.string(top["name"], "name")
+
+    parts, model = _read_description(r, top["description"])
+    mount = top.get("mount")
+    mount_pos, mount_quat = r.pose(r.mapping({} if mount is None else mount, "mount", _POSE), "mount")
+
+    arm_raw = r.mapping(top["arm"], "arm", _ARM)
+    hand_raw = r.mapping(top["hand"], "hand", _HAND)
+    arm_joints = _group_joints(r, arm_raw["joints"], "arm.joints", model)
+    hand_joints = _group_joints(r, hand_raw["joints"], "hand.joints", model)
+    for i, j in enumerate(hand_joints):
+        if j in arm_joints:
+            raise r.error(f"hand.joints[{i}]", f"joint {j!r} is already an arm joint")
+
+    base = _link(r, arm_raw["base_link"], "arm.base_link", model)
+    flange = _link(r, arm_raw["flange_link"], "arm.flange_link", model)
+    chain = model.chain(base, flange)
+    if chain is None:
+        raise r.error("arm.flange_link", f"link {flange!r} is not below arm.base_link {base!r}")
+    on_chain = [j.name for j in chain if j.type != "fixed"]
+    for j in model.moving_joints():
+        if j not in arm_joints and j not in hand_joints:
+            group = "arm" if j in on_chain else "hand"
+            raise r.error(f"{group}.joints", f"URDF joint {j!r} ({model.joints[j].type}) is in neither "
+                                             "arm.joints nor hand.joints; every moving joint must be actuated")
+    for i, j in enumerate(arm_joints):
+        if j not in on_chain:
+            raise r.error(f"arm.joints[{i}]", f"joint {j!r} is not on the chain from {base!r} to {flange!r} "
+                                              f"(chain: {on_chain})")
+    for j in on_chain:
+        if j not in arm_joints:
+            raise r.error("arm.joints", f"chain joint {j!r} between {base!r} and {flange!r} is missing")
+    hand_links = model.descendants(flange) | {flange}
+    for i, j in enumerate(hand_joints):
+        if model.joints[j].child not in hand_links:
+            raise r.error(f"hand.joints[{i}]", f"joint {j!r} is not below arm.flange_link {flange!r}")
+
+    limits_raw = top.get("limits")
+    limits = _read_limits(r, {} if limits_raw is None else limits_raw, model, arm_joints + hand_joints)
+    arm = _group(r, arm_raw, "arm", arm_joints, model, limits)
+    hand_group = _group(r, hand_raw, "hand", hand_joints, model, limits)
+    arm_home = _posture(r, arm_raw["home"], "arm.home", arm)
+    pregrasp = _posture(r, hand_raw["pregrasp"], "hand.pregrasp", hand_group)
+
+    palm_raw = r.mapping(hand_raw["palm"], "hand.palm", _PALM)
+    palm_link = _link(r, palm_raw["link"], "hand.palm.link", model, hand_links, flange)
+    palm_pos, palm_quat = r.pose(palm_raw, "hand.palm")
+    contacts = hand_raw["contact_links"]
+    if not isinstance(contacts, dict) or not contacts:
+        raise r.error("hand.contact_links", f"expected a non-empty mapping {{link: weight}}, got {_kind(contacts)}")
+    contact_links = tuple(_link(r, k, f"hand.contact_links.{k}", model, hand_links, flange) for k in contacts)
+    weights = np.array([r.number(v, f"hand.contact_links.{k}", 0.0) for k, v in contacts.items()])
+    if not np.any(weights > 0):
+        raise r.error("hand.contact_links", "at least one weight must be > 0")
+    synergy = hand_raw.get("synergy")
+    synergy_file = None if synergy is None else _check_synergy(r, synergy, hand_group.dof)
+
+    hand = HandSpec(
+        group=hand_group,
+        palm=FrameSpec(palm_link, palm_pos, palm_quat),
+        contact_links=contact_links,
+        contact_weights=_frozen(weights),
+        v_max=r.number(hand_raw["v_max"], "hand.v_max", 0.0, strict=True),
+        slow_down_distance=r.number(hand_raw["slow_down_distance"], "hand.slow_down_distance", 0.0, strict=True),
+        pregrasp=pregrasp,
+        synergy_file=synergy_file,
+    )
+    return RobotSpec(name=name, source=file, description=parts, arm=arm, hand=hand, arm_home=arm_home,
+                     base_link=base, flange_link=flange, mount_pos=mount_pos, mount_quat=mount_quat)
+
+
+def _read_description(r: _Reader, value: Any) -> tuple[tuple[DescriptionPart, ...], UrdfModel]:
+    if not isinstance(value, list) or not value:
+        raise r.error("description", f"expected a non-empty list of parts, got {_kind(value)}")
+    parts: list[DescriptionPart] = []
+    links: set[str] = set()
+    for k, raw in enumerate(value):
+        field = f"description[{k}]"
+        raw = r.mapping(raw, field, _PART)
+        file = r.file_path(raw["file"], f"{field}.file")
+        if file.suffix.lower() != ".urdf":
+            raise r.error(f"{field}.file", f"expected a .urdf file, got {file.name!r}")
+        try:
+            part_model = read_urdf(file)
+        except RobotSpecError as e:
+            raise r.error(f"{field}.file", str(e)) from None
+        if k == 0:
+            for key in ("parent_link", "pos", "rpy", "quat"):
+                if key in raw:
+                    raise r.error(f"{field}.{key}", "the first part is the robot's root; place it with 'mount'")
+            parent = None
+        else:
+            parent = r.string(raw.get("parent_link"), f"{field}.parent_link")
+            if parent not in links:
+                raise r.error(f"{field}.parent_link", f"link {parent!r} is not in an earlier part")
+        pos, quat = r.pose(raw, field)
+        parts.append(DescriptionPart(file, parent, pos, quat))
+        links |= set(part_model.links)
+    try:
+        model = composed_model(parts)
+    except RobotSpecError as e:
+        raise r.error("description", str(e)) from None
+    return tuple(parts), model
+
+
+def _group_joints(r: _Reader, value: Any, field: str, model: UrdfModel) -> tuple[str, ...]:
+    joints = r.names(value, field)
+    moving = model.moving_joints()
+    for i, j in enumerate(joints):
+        if j not in model.joints:
+            raise r.error(f"{field}[{i}]", f"joint {j!r} is not in the URDF; its moving joints are {list(moving)}")
+        if model.joints[j].type not in MOVING_TYPES:
+            raise r.error(f"{field}[{i}]", f"joint {j!r} is {model.joints[j].type}; expected revolute or prismatic")
+    return joints
+
+
+def _link(r: _Reader, value: Any, field: str, model: UrdfModel, allowed: set[str] | None = None,
+          flange: str = "") -> str:
+    link = r.string(value, field)
+    if link not in model.links:
+        raise r.error(field, f"link {link!r} is not in the URDF (links: {', '.join(model.links)})")
+    if allowed is not None and link not in allowed:
+        raise r.error(field, f"link {link!r} is not a hand link (the flange {flange!r} or below it)")
+    return link
+
+
+def _read_limits(r: _Reader, value: Any, model: UrdfModel, joints: Sequence[str]) -> dict[str, tuple[float, float]]:
+    if not isinstance(value, dict):
+        raise r.error("limits", f"expected a mapping {{joint: [lower, upper]}}, got {_kind(value)}")
+    out = {}
+    for j, lim in value.items():
+        field = f"limits.{j}"
+        if j not in joints:
+            raise r.error(field, f"unknown joint; expected an arm or hand joint ({', '.join(joints)})")
+        lo, hi = r.vector(lim, field, 2)
+        if not lo < hi:
+            raise r.error(field, f"expected lower < upper, got [{lo:g}, {hi:g}]")
+        out[j] = (lo, hi)
+    for j in joints:
+        if j not in out:
+            uj = model.joints[j]
+            if uj.lower is None or uj.upper is None:
+                raise r.error("limits", f"joint {j!r} has no <limit lower upper> in the URDF; give limits.{j}")
+            if not uj.lower < uj.upper:
+                raise r.error("limits", f"URDF limits of joint {j!r} are empty [{uj.lower:g}, {uj.upper:g}]; "
+                                        f"give limits.{j}")
+            out[j] = (uj.lower, uj.upper)
+    return out
+
+
+def _group(r: _Reader, raw: dict, group: str, joints: tuple[str, ...], model: UrdfModel,
+           limits: dict[str, tuple[float, float]]) -> JointGroupSpec:
+    n = len(joints)
+    urdf_effort = np.array([model.joints[j].effort if model.joints[j].effort else np.nan for j in joints])
+    effort, paths = r.per_joint(raw.get("effort"), f"{group}.effort", joints,
+                                default=urdf_effort, minimum=0.0, strict=True)
+    for i in range(n):
+        if not np.isfinite(effort[i]) or effort[i] <= 0:
+            raise r.error(f"{group}.effort", f"joint {joints[i]!r} has no positive URDF <limit effort>; "
+                                             f"give {group}.effort")
+    urdf_damping = np.array([model.joints[j].damping for j in joints])
+    return JointGroupSpec(
+        joints=joints,
+        kp=_frozen(r.per_joint(raw["kp"], f"{group}.kp", joints, minimum=0.0)[0]),
+        kd=_frozen(r.per_joint(raw["kd"], f"{group}.kd", joints, minimum=0.0)[0]),
+        effort=_frozen(effort),
+        armature=_frozen(r.per_joint(raw.get("armature"), f"{group}.armature", joints,
+                                     default=np.zeros(n), minimum=0.0)[0]),
+        damping=_frozen(r.per_joint(raw.get("damping"), f"{group}.damping", joints,
+                                    default=urdf_damping, minimum=0.0)[0]),
+        lower=_frozen([limits[j][0] for j in joints]),
+        upper=_frozen([limits[j][1] for j in joints]),
+    )
+
+
+def _posture(r: _Reader, value: Any, field: str, group: JointGroupSpec) -> np.ndarray:
+    q, paths = r.per_joint(value, field, group.joints)
+    for i, j in enumerate(group.joints):
+        if not group.lower[i] - LIMIT_TOL <= q[i] <= group.upper[i] + LIMIT_TOL:
+            raise r.error(paths[i], f"{q[i]:g} is outside the limits [{group.lower[i]:g}, {group.upper[i]:g}] "
+                                    f"of joint {j!r}")
+    return _frozen(q)
+
+
+def _check_synergy(r: _Reader, value: Any, n: int) -> Path:
+    path = r.file_path(value, "hand.synergy")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            if "mean" not in data or "basis" not in data:
+                raise r.error("hand.synergy", f"{path.name} needs arrays 'mean' (n,) and 'basis' (k, n); "
+                                              f"has {sorted(data.files)}")
+            mean, basis = data["mean"], data["basis"]
+    except (OSError, ValueError) as e:
+        raise r.error("hand.synergy", f"cannot read {path} as .npz ({e})") from None
+    if mean.shape != (n,) or basis.ndim != 2 or basis.shape[1] != n or basis.shape[0] < 1:
+        raise r.error("hand.synergy", f"expected mean ({n},) and basis (k, {n}) for {n} hand joints, "
+                                      f"got {mean.shape} and {basis.shape}")
+    return path

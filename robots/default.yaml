@@ -1,0 +1,95 @@
+# The project's own procedural robot: Flexiv Rizon 4 arm kinematics + ROBOTIS HX5-D20 right hand
+# kinematics, primitive collision geometry (robots/procedural.py writes default/bgr_default.urdf).
+# Schema: notes/robot_yaml.md. Units: SI (rad, N m/rad, N m s/rad, N m, kg m^2).
+name: bgr-default
+description:
+  - file: default/bgr_default.urdf
+mount: {pos: [0.0, 0.0, 0.0], rpy: [0.0, 0.0, 0.0]}   # base on the table top (z = 0)
+
+arm:
+  base_link: base_link
+  flange_link: flange
+  joints: [joint1, joint2, joint3, joint4, joint5, joint6, joint7]
+  # Palm centre at (0.50, 0.00, 0.30) m, palm normal straight down, fingers pointing 105 deg from +x
+  # (to the robot's left, as a right hand reaching forward). The wrist stays above the palm plane
+  # (link7 reaches 3.5 cm below it) and every joint is >= 1.0 rad from its limits.
+  home: [-1.1221, -1.2116, 1.2848, 1.647, 0.3987, 0.1512, -1.8687]
+  # Tracks a 0.375 m/s palm motion within 7.3 mm under gravity compensation (MuJoCo, 4 ms step).
+  kp: [600.0, 600.0, 400.0, 400.0, 150.0, 150.0, 100.0]
+  # Near-critical at home: kd = 2 sqrt(kp (M_ii + armature)).
+  kd: [75.0, 65.0, 48.0, 48.0, 11.0, 11.0, 6.5]
+  # effort: URDF <limit effort> (123, 123, 64, 64, 39, 39, 39 N m)
+  armature: 0.1              # harmonic-drive reflected inertia, kg m^2
+  damping: 0.0
+
+hand:
+  joints: [finger_r_joint1, finger_r_joint2, finger_r_joint3, finger_r_joint4,        # thumb
+           finger_r_joint5, finger_r_joint6, finger_r_joint7, finger_r_joint8,        # index
+           finger_r_joint9, finger_r_joint10, finger_r_joint11, finger_r_joint12,     # middle
+           finger_r_joint13, finger_r_joint14, finger_r_joint15, finger_r_joint16,    # ring
+           finger_r_joint17, finger_r_joint18, finger_r_joint19, finger_r_joint20]    # little
+  kp: 3.0                    # N m/rad
+  # Link inertia about each finger joint is 7e-6..5e-4 kg m^2, so armature dominates:
+  # kd = 2 sqrt(kp (armature + I)) = 0.155..0.173; 0.16 gives damping ratio 0.92..1.03.
+  kd: 0.16
+  effort: 2.0                # N m (the HX5 URDF's 1000 is a placeholder)
+  armature: 0.002            # servo reflected inertia, kg m^2
+  damping: 0.0
+  v_max: 2.5                 # rad/s (Eq. 4)
+  slow_down_distance: 0.2    # rad (d in Eq. 4)
+  # Splayed and open: thumb swung out of the palm face (opposing the fingers), outer fingers
+  # abducted away from the middle, all fingers slightly curved.
+  pregrasp:
+    finger_r_joint1: 0.3
+    finger_r_joint2: -1.2
+    finger_r_joint3: 0.2
+    finger_r_joint4: 0.2
+    finger_r_joint5: -0.3
+    finger_r_joint6: 0.15
+    finger_r_joint7: 0.15
+    finger_r_joint8: 0.1
+    finger_r_joint9: -0.1
+    finger_r_joint10: 0.15
+    finger_r_joint11: 0.15
+    finger_r_joint12: 0.1
+    finger_r_joint13: 0.1
+    finger_r_joint14: 0.15
+    finger_r_joint15: 0.15
+    finger_r_joint16: 0.1
+    finger_r_joint17: 0.3
+    finger_r_joint18: 0.15
+    finger_r_joint19: 0.15
+    finger_r_joint20: 0.1
+  # Centre of the palm box's face; z = palm normal (hand +x, the side the fingers close toward),
+  # x = toward the fingers (hand +z).
+  palm:
+    link: hx5_d20_right_base
+    pos: [0.015, -0.0025, 0.0475]
+    quat: [0.0, 0.7071067811865476, 0.0, 0.7071067811865476]
+  # Order = order of the contact flags. Weights favour the inner hand: the palm and the distal pads
+  # enclose and hold an object (1.0); middle phalanges wrap it (0.75); proximal phalanges and the
+  # thumb's base links (thenar side of the palm) touch it early, often while still pushing it (0.5);
+  # the finger abduction links sit in the palm and touch objects only with their sides (0.25).
+  contact_links:
+    hx5_d20_right_base: 1.0
+    finger_r_link1: 0.5
+    finger_r_link2: 0.5
+    finger_r_link3: 0.75
+    finger_r_link4: 1.0
+    finger_r_link5: 0.25
+    finger_r_link6: 0.5
+    finger_r_link7: 0.75
+    finger_r_link8: 1.0
+    finger_r_link9: 0.25
+    finger_r_link10: 0.5
+    finger_r_link11: 0.75
+    finger_r_link12: 1.0
+    finger_r_link13: 0.25
+    finger_r_link14: 0.5
+    finger_r_link15: 0.75
+    finger_r_link16: 1.0
+    finger_r_link17: 0.25
+    finger_r_link18: 0.5
+    finger_r_link19: 0.75
+    finger_r_link20: 1.0
+  synergy: null

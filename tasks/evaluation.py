@@ -1,0 +1,128 @@
+"""The paper's static evaluation protocol (Sec. IV-A) and its summary figures.
+
+Each episode gets a 30 s window with re-grasping allowed; it succeeds when the object stays within
+10 cm of the target above the table for 2 s without a break. Episodes with a physics fault are
+counted apart and never enter the success figures.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class EvalProtocol:
+    """Window, success radius around the target and required hold time (SI units)."""
+
+    window_s: float = 30.0
+    success_radius: float = 0.10
+    hold_s: float = 2.0
+    min_lift: float = 0.03         # the object must also be this far above its rest height
+
+
+@dataclass
+class EpisodeOutcome:
+    """What happened in one evaluation episode."""
+
+    object_name: str
+    success: bool
+    time_to_hold_s: float          # start of the successful 2 s hold; nan if none
+    attempts: int                  # lifts started (reach -> lift transitions)
+    successful_attempts: int       # attempts during which the success was reached (0 or 1)
+    physics_fault: bool
+
+
+@dataclass
+class EpisodeTracker:
+    """Applies the success rule step by step to N worlds (pure bookkeeping, no physics)."""
+
+    num_envs: int
+    protocol: EvalProtocol
+    dt: float
+    hold_start: np.ndarray = field(init=False)
+    success_time: np.ndarray = field(init=False)
+    attempts: np.ndarray = field(init=False)
+    success_attempt: np.ndarray = field(init=False)
+    fault: np.ndarray = field(init=False)
+    was_lifting: np.ndarray = field(init=False)
+
+    def __post_init__(self) -> None:
+        N = self.num_envs
+        self.hold_start = np.full(N, np.nan)
+        self.success_time = np.full(N, np.nan)
+        self.attempts = np.zeros(N, dtype=np.int64)
+        self.success_attempt = np.zeros(N, dtype=np.int64)
+        self.fault = np.zeros(N, dtype=bool)
+        self.was_lifting = np.zeros(N, dtype=bool)
+
+    @property
+    def succeeded(self) -> np.ndarray:
+        return ~np.isnan(self.success_time)
+
+    def update(self, t: float, object_pos: np.ndarray, goal: np.ndarray, z_rest: np.ndarray,
+               lifting: np.ndarray, fault: np.ndarray) -> None:
+        """Record the state at time t (s since the episode started) for every world."""
+        live = ~self.succeeded & ~self.fault
+        self.fault |= fault & live
+        live &= ~fault
+        self.attempts += (lifting & ~self.was_lifting & live)
+        self.was_lifting = lifting.copy()
+        inside = ((np.linalg.norm(object_pos - goal, axis=1) < self.protocol.success_radius)
+                  & (object_pos[:, 2] - z_rest > self.protocol.min_lift))
+        start = live & inside & np.isnan(self.hold_start)
+        self.hold_start[start] = t - self.dt      # the object entered the region during this step
+        self.hold_start[live & ~inside] = np.nan
+        done = live & inside & (t - self.hold_start >= self.protocol.hold_s - 1e-9)
+        self.success_time[done] = self.hold_start[done]
+        self.success_attempt[done & (self.attempts > 0)] = 1
+
+    def outcomes(self, object_names: list[str]) -> list[EpisodeOutcome]:
+        return [
+            EpisodeOutcome(object_names[i], bool(self.succeeded[i]), float(self.success_time[i]),
+                           int(self.attempts[i]), int(self.success_attempt[i]), bool(self.fault[i]))
+            for i in range(self.num_envs)
+        ]
+
+
+def summarize(outcomes: list[EpisodeOutcome]) -> dict:
+    """The paper's figures over episodes without a physics fault; rates are fractions in [0, 1]."""
+    valid = [o for o in outcomes if not o.physics_fault]
+    attempts = sum(o.attempts for o in valid)
+    hold_times = [o.time_to_hold_s for o in valid if o.success]
+    per_object: dict[str, dict] = {}
+    for o in valid:
+        entry = per_object.setdefault(o.object_name, {"episodes": 0, "grasped": 0})
+        entry["episodes"] += 1
+        entry["grasped"] += int(o.success)
+    return {
+        "episodes": len(outcomes),
+        "valid_episodes": len(valid),
+        "objects_grasped": (sum(o.success for o in valid) / len(valid)) if valid else 0.0,
+        "per_attempt_success": (sum(o.successful_attempts for o in valid) / attempts) if attempts else 0.0,
+        "attempts": attempts,
+        "time_to_hold_s": float(np.mean(hold_times)) if hold_times else None,
+        "physics_faults": len(outcomes) - len(valid),
+        "per_object": per_object,
+    }
+
+
+def format_table(summary: dict, title: str) -> str:
+    """A small fixed-width table of the headline figures."""
+    tth = summary["time_to_hold_s"]
+    rows = [
+        ("episodes", f"{summary['episodes']}"),
+        ("objects grasped", f"{100 * summary['objects_grasped']:.1f} %"),
+        ("per-attempt success", f"{100 * summary['per_attempt_success']:.1f} %  ({summary['attempts']} attempts)"),
+        ("mean time to hold", "n/a" if tth is None else f"{tth:.2f} s"),
+        ("episodes with a physics fault", f"{summary['physics_faults']}"),
+    ]
+    width = max(len(k) for k, _ in rows)
+    lines = [title, "-" * max(len(title), width + 24)]
+    lines += [f"{k:<{width}}  {v}" for k, v in rows]
+    return "\n".join(lines)
+
+
+def protocol_dict(protocol: EvalProtocol) -> dict:
+    return asdict(protocol)

@@ -1,0 +1,118 @@
+"""The grasp-and-lift training task: timing, spawn area, domain randomisation and reward weights.
+
+One episode: the arm starts at home, the training arm module reaches to a palm offset above the
+object's estimated position, engages the hand, and lifts when the grasp score says so (Sec. III).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from bgr.geometry import quat_apply
+from bgr.scene import SceneSpec
+
+
+@dataclass(frozen=True)
+class Randomization:
+    """Per-episode domain randomisation ranges (the paper's Sec. IV-A list). Factors multiply nominal values."""
+
+    object_mass_factor: tuple[float, float] = (0.5, 1.5)
+    object_friction: tuple[float, float] = (0.7, 1.2)
+    object_scales: tuple[float, ...] = (0.9, 1.0, 1.1)
+    object_yaw: tuple[float, float] = (-np.pi, np.pi)
+    palm_offset_xyz: tuple[float, float, float] = (0.015, 0.015, 0.01)   # +- m around the nominal offset, palm frame
+    hand_v_max_factor: tuple[float, float] = (0.8, 1.2)
+    hand_gain_factor: tuple[float, float] = (0.8, 1.2)
+    disturbance_probability: float = 0.01      # per policy step, once lifted
+    disturbance_speed: float = 0.2             # m/s, random direction
+
+    @classmethod
+    def none(cls) -> "Randomization":
+        """No randomisation at all: nominal objects, gains and offsets (evaluation, tests)."""
+        return cls((1.0, 1.0), (1.0, 1.0), (1.0,), (0.0, 0.0), (0.0, 0.0, 0.0), (1.0, 1.0), (1.0, 1.0), 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class GraspLiftConfig:
+    """Everything that defines the task apart from the robot and the objects."""
+
+    physics_steps_per_policy: int = 21          # 21 x 4 ms = 84 ms (11.9 Hz)
+    episode_s: float = 10.0
+    spawn_x: tuple[float, float] = (0.45, 0.60)   # object spawn box on the table, world metres
+    spawn_y: tuple[float, float] = (-0.12, 0.12)
+    # Palm target relative to the estimated top centre of the object, in the palm frame (x toward
+    # the fingers, z the palm normal): back along the fingers so the object lies under the finger
+    # bases, and up off the object's top.
+    reach_offset: tuple[float, float, float] = (-0.04, 0.0, -0.02)
+    # Palm orientation (wxyz) while reaching and lifting; None: the palm orientation at the robot's
+    # home configuration (robot YAMLs put the palm facing down there).
+    palm_quat: tuple[float, float, float, float] | None = None
+    lift_height: float = 0.25                   # palm height above the table top in the lift phase (h_lift)
+    # Rewards (times the control period).
+    coverage_weight: float = 0.2
+    height_weight: float = 10.0
+    hold_weight: float = 2.0
+    height_cap: float = 0.15                    # z_max of the height term
+    hold_tolerance: float = 0.05                # d_tol of the hold term
+    fall_height: float = -0.05                  # object below table top by this much: terminated
+    history: int = 5                            # H frames for the student observation
+    beta: float = 0.5                           # synergy blending of Eq. 1
+    randomization: Randomization = field(default_factory=Randomization)
+
+    def lift_z(self, table_z: float) -> float:
+        """Absolute palm height of the lift phase."""
+        return table_z + self.lift_height
+
+    def arm_config(self, table_z: float, palm_quat, **overrides):
+        """Reach/lift geometry of this task as an arm-module config (TrainingArmConfig, or TimerArmConfig
+        when `lift_delay` is given)."""
+        from bgr.arm.fsm import TrainingArmConfig
+        from bgr.arm.timer import TimerArmConfig
+
+        cls = TimerArmConfig if "lift_delay" in overrides else TrainingArmConfig
+        offset = quat_apply(np.asarray(palm_quat, dtype=float), np.asarray(self.reach_offset, dtype=float))
+        return cls(reach_offset=tuple(offset), palm_quat=tuple(palm_quat), table_z=table_z,
+                   h_lift=self.lift_z(table_z) - table_z, **overrides)
+
+    def policy_dt(self, scene: SceneSpec) -> float:
+        return self.physics_steps_per_policy * scene.physics.dt
+
+    def max_policy_steps(self, scene: SceneSpec) -> int:
+        return int(round(self.episode_s / self.policy_dt(scene)))
+
+
+@dataclass
+class EpisodeDraw:
+    """Random quantities of n new episodes, drawn together so one seed fixes them all."""
+
+    object_index: np.ndarray      # (n,)
+    object_scale: np.ndarray      # (n,)
+    mass_factor: np.ndarray       # (n,)
+    friction: np.ndarray          # (n,)
+    object_xy: np.ndarray         # (n, 2)
+    object_yaw: np.ndarray        # (n,)
+    palm_offset: np.ndarray       # (n, 3) added to the nominal reach offset
+    v_max_factor: np.ndarray      # (n,)
+    gain_factor: np.ndarray       # (n,)
+
+
+def draw_episodes(rng: np.random.Generator, n: int, num_objects: int, cfg: GraspLiftConfig,
+                  object_index: np.ndarray | None = None) -> EpisodeDraw:
+    """Draw n episodes; `object_index` fixes the objects (evaluation), else they are uniform."""
+    r = cfg.randomization
+    u = lambda lo_hi, size=None: rng.uniform(lo_hi[0], lo_hi[1], size=size if size is not None else n)  # noqa: E731
+    if object_index is None:
+        object_index = rng.integers(0, num_objects, size=n)
+    return EpisodeDraw(
+        object_index=np.asarray(object_index, dtype=np.int64),
+        object_scale=rng.choice(np.asarray(r.object_scales, dtype=np.float64), size=n),
+        mass_factor=u(r.object_mass_factor),
+        friction=u(r.object_friction),
+        object_xy=np.stack([u(cfg.spawn_x), u(cfg.spawn_y)], axis=-1),
+        object_yaw=u(r.object_yaw),
+        palm_offset=rng.uniform(-1.0, 1.0, size=(n, 3)) * np.asarray(r.palm_offset_xyz),
+        v_max_factor=u(r.hand_v_max_factor),
+        gain_factor=u(r.hand_gain_factor),
+    )

@@ -1,0 +1,63 @@
+"""The success rule of the evaluation protocol on synthetic object trajectories."""
+
+import numpy as np
+
+from bgr.tasks.evaluation import EpisodeOutcome, EpisodeTracker, EvalProtocol, summarize
+
+DT = 0.084
+GOAL = np.array([[0.5, 0.0, 0.2]])
+Z_REST = np.array([0.03])
+
+
+def run(positions, lifting=None, fault_at=None):
+    tracker = EpisodeTracker(1, EvalProtocol(), DT)
+    for k, p in enumerate(positions):
+        lift = np.array([True]) if lifting is None else np.array([lifting[k]])
+        tracker.update((k + 1) * DT, np.array([p]), GOAL, Z_REST, lift, np.array([fault_at == k]))
+    return tracker.outcomes(["obj"])[0]
+
+
+def test_hold_of_two_seconds_succeeds_and_reports_when_it_began():
+    start = 10
+    path = [[0.5, 0.0, 0.03]] * start + [[0.5, 0.0, 0.17]] * 40
+    out = run(path)
+    assert out.success
+    # The object entered the region during step `start` (time start*DT .. (start+1)*DT).
+    assert np.isclose(out.time_to_hold_s, start * DT)
+
+
+def test_hold_shorter_than_two_seconds_fails():
+    n_in = int(2.0 / DT) - 1            # 23 steps x 84 ms = 1.93 s
+    path = [[0.5, 0.0, 0.03]] * 5 + [[0.5, 0.0, 0.2]] * n_in + [[0.5, 0.0, 0.03]] * 30
+    assert not run(path).success
+
+
+def test_interrupted_hold_restarts_the_clock():
+    half = int(1.5 / DT)
+    path = [[0.5, 0.0, 0.2]] * half + [[0.9, 0.0, 0.2]] + [[0.5, 0.0, 0.2]] * half
+    assert not run(path).success
+    assert run(path + [[0.5, 0.0, 0.2]] * 10).success
+
+
+def test_outside_radius_or_on_the_table_never_succeeds():
+    assert not run([[0.5, 0.0, 0.2 - 0.101]] * 60).success          # 10.1 cm below the goal
+    low_goal_path = [[0.5, 0.0, Z_REST[0] + 0.01]] * 60             # within 10 cm of nothing lifted
+    assert not run(low_goal_path).success
+
+
+def test_attempts_count_reach_to_lift_transitions():
+    lifting = [False] * 5 + [True] * 5 + [False] * 5 + [True] * 40
+    path = [[0.5, 0.0, 0.03]] * 15 + [[0.5, 0.0, 0.2]] * 40
+    out = run(path, lifting)
+    assert out.attempts == 2 and out.successful_attempts == 1 and out.success
+
+
+def test_fault_excludes_the_episode_from_success_figures():
+    path = [[0.5, 0.0, 0.2]] * 60
+    out = run(path, fault_at=3)
+    assert out.physics_fault and not out.success
+    summary = summarize([out, EpisodeOutcome("b", True, 1.0, 1, 1, False), EpisodeOutcome("c", False, np.nan, 2, 0, False)])
+    assert summary["physics_faults"] == 1
+    assert summary["objects_grasped"] == 0.5
+    assert np.isclose(summary["per_attempt_success"], 1 / 3)
+    assert summary["time_to_hold_s"] == 1.0
