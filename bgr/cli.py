@@ -58,6 +58,14 @@ def cmd_eval(args: argparse.Namespace) -> int:
     return run_eval_cli(args)
 
 
+def cmd_compare(args: argparse.Namespace) -> int:
+    for name in (args.backends.split(",") if args.backends else []):
+        _check_backend(name)
+    from bgr.compare import run_compare_cli
+
+    return run_compare_cli(args)
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     _check_backend(args.backend)
     from bgr.benchmark import run_bench_cli
@@ -89,6 +97,16 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--threads", type=int, default=0, help="engine threads/workers (0: all cores)")
     ev.add_argument("--out", type=Path, default=None, help="write DIR/results.json")
     ev.set_defaults(func=cmd_eval)
+
+    cmp_ = sub.add_parser("compare-backends", help="the same evaluation on several engines, one table")
+    cmp_.add_argument("--backends", default="", help="comma-separated engines (default: every installed one)")
+    _robot_args(cmp_)
+    cmp_.add_argument("--policy", default="scripted")
+    cmp_.add_argument("--episodes", type=int, default=50)
+    cmp_.add_argument("--seed", type=int, default=0)
+    cmp_.add_argument("--threads", type=int, default=0)
+    cmp_.add_argument("--out", type=Path, default=None, help="write DIR/compare.json and DIR/compare.md")
+    cmp_.set_defaults(func=cmd_compare)
 
     bench = sub.add_parser("bench", help="physics and environment throughput against the raw engine loop")
     _backend_arg(bench)

@@ -1,6 +1,6 @@
 # The project's own procedural robot: Flexiv Rizon 4 arm kinematics + ROBOTIS HX5-D20 right hand
 # kinematics, primitive collision geometry (robots/procedural.py writes default/bgr_default.urdf).
-# Schema: notes/robot_yaml.md. Units: SI (rad, N m/rad, N m s/rad, N m, kg m^2).
+# Schema: docs/robot_yaml.md. Units: SI (rad, N m/rad, N m s/rad, N m, kg m^2).
 name: bgr-default
 description:
   - file: default/bgr_default.urdf
@@ -60,6 +60,8 @@ hand:
     finger_r_joint18: 0.15
     finger_r_joint19: 0.15
     finger_r_joint20: 0.1
+  # Closed posture of the scripted-closure baseline (fingers flexed, thumb across the palm).
+  close: [0.3, -1.2, 1.1, 1.1, 0.0, 1.3, 1.2, 1.0, 0.0, 1.3, 1.2, 1.0, 0.0, 1.3, 1.2, 1.0, 0.0, 1.3, 1.2, 1.0]
   # Centre of the palm box's face; z = palm normal (hand +x, the side the fingers close toward),
   # x = toward the fingers (hand +z).
   palm:

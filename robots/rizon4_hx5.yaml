@@ -1,7 +1,7 @@
 # The real robot of the reference setup: Flexiv Rizon 4 + ROBOTIS HX5-D20 right hand, vendor URDFs
 # with their meshes, read from the asset directory (--asset-dir DIR or BGR_ASSET_DIR; the shared
 # assets folder holds rizon4/ and hx5_d20_right/). Same joints, gains and postures as default.yaml.
-# Schema: notes/robot_yaml.md. Units: SI (rad, N m/rad, N m s/rad, N m, kg m^2).
+# Schema: docs/robot_yaml.md. Units: SI (rad, N m/rad, N m s/rad, N m, kg m^2).
 name: rizon4-hx5
 description:
   - file: asset://rizon4/rizon4.urdf

@@ -243,7 +243,7 @@ def robot():
 SMALL = ObjectSpec("small_sphere", "sphere", (0.02,), mass=0.05)
 
 
-def _far_object(robot_spec, table=TableSpec()):
+def _far_object(table=TableSpec()):
     """An object pose on the table's far corner, away from the robot at home."""
     c = np.array(table.top_center)
     return np.array([[c[0] + 0.4, c[1] + 0.55, c[2] + SMALL.size[0], 1.0, 0.0, 0.0, 0.0]])
@@ -269,7 +269,7 @@ def test_pd_step_response_matches_second_order_closed_form(robot, group, zeta_se
     dt = 0.0005   # fine step: the comparison is with the continuous-time solution
     b = MujocoBackend(SceneSpec(robot=robot, objects=(SMALL,), physics=PhysicsSpec(dt=dt)), 1, num_threads=1)
     q0 = robot.home.copy()
-    b.reset([0], q0[None], _far_object(robot))
+    b.reset([0], q0[None], _far_object())
     name = _pick_joint(robot, group)
     j = robot.joint_names.index(name)
     kp, kd, effort, damping = (float(robot.stacked(k)[j]) for k in ("kp", "kd", "effort", "damping"))
@@ -313,7 +313,7 @@ def test_pd_step_response_matches_second_order_closed_form(robot, group, zeta_se
 def test_gravity_compensation_holds_robot_and_counts_in_effort_limit(robot):
     b = MujocoBackend(SceneSpec(robot=robot, objects=(SMALL,)), 1, num_threads=1)
     q0 = robot.home[None]
-    b.reset([0], q0, _far_object(robot))
+    b.reset([0], q0, _far_object())
     b.set_gains([0], np.zeros((1, robot.nq)), np.zeros((1, robot.nq)))   # no PD at all
     b.hold(q0, 250)
     q, qd = b.joint_state()
@@ -321,7 +321,7 @@ def test_gravity_compensation_holds_robot_and_counts_in_effort_limit(robot):
     # With a tiny effort limit the gravity torque is clipped too: the arm sags.
     weak = replace(robot, arm=replace(robot.arm, effort=np.full(robot.arm.dof, 1e-3)))
     w = MujocoBackend(SceneSpec(robot=weak, objects=(SMALL,)), 1, num_threads=1)
-    w.reset([0], q0, _far_object(robot))
+    w.reset([0], q0, _far_object())
     w.hold(q0, 100)
     assert np.abs(w.joint_state()[0] - q0)[0, robot.arm_slice].max() > 0.01
 
@@ -333,7 +333,7 @@ def test_joint_state_is_mapped_by_name(robot):
     np.testing.assert_allclose(hi, robot.stacked("upper"))
     rng = np.random.default_rng(1)
     q = lo + (hi - lo) * rng.uniform(0.3, 0.7, size=robot.nq)
-    b.reset([0], q[None], _far_object(robot))
+    b.reset([0], q[None], _far_object())
     d = b.batch.get_data(0)
     for k, name in enumerate(robot.joint_names):
         assert d.joint(name).qpos[0] == q[k]
@@ -343,7 +343,7 @@ def test_joint_state_is_mapped_by_name(robot):
 def test_link_pose_is_current_after_step(robot):
     b = MujocoBackend(SceneSpec(robot=robot, objects=(SMALL,)), 2, num_threads=2)
     q0 = np.tile(robot.home, (2, 1))
-    b.reset([0, 1], q0, np.repeat(_far_object(robot), 2, axis=0))
+    b.reset([0, 1], q0, np.repeat(_far_object(), 2, axis=0))
     q_cmd = q0.copy()
     q_cmd[:, 0] += 0.2
     b.hold(q_cmd, 21)
@@ -384,7 +384,7 @@ def test_fingertip_touch_sets_exactly_that_flag_and_normal_points_into_object(ro
     obj = ObjectSpec("probe", "sphere", (radius,), mass=0.01)
     b = MujocoBackend(SceneSpec(robot=robot, objects=(obj,), physics=PhysicsSpec(gravity=(0, 0, 0))), 2, num_threads=1)
     q0 = np.tile(robot.home, (2, 1))
-    b.reset([0, 1], q0, np.repeat(_far_object(robot), 2, axis=0))
+    b.reset([0, 1], q0, np.repeat(_far_object(), 2, axis=0))
     assert not b.contact_flags().any()
     link, centre, out = _fingertip_touch(b, robot, radius)
     b.reset([0], q0[:1], np.concatenate([centre, [1.0, 0.0, 0.0, 0.0]])[None])
@@ -425,7 +425,7 @@ def test_zero_kp_joint_tracks_velocity_command(robot):
     # kp = 0: tau = kd (qd_cmd - qd) - b qd, so the joint settles at qd = kd qd_cmd / (kd + b).
     b = MujocoBackend(SceneSpec(robot=robot, objects=(SMALL,)), 1, num_threads=1)
     q0 = robot.home[None]
-    b.reset([0], q0, _far_object(robot))
+    b.reset([0], q0, _far_object())
     j = robot.joint_names.index(robot.arm.joints[0])
     kp, kd = robot.stacked("kp")[None].copy(), robot.stacked("kd")[None].copy()
     kp[0, j] = 0.0

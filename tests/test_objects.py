@@ -195,3 +195,45 @@ def test_stable_rest_pose_lays_down_unstable_shapes(tmp_path):
     for o in default_objects():   # the library's meshes stand stably in their canonical pose
         if o.shape == "mesh":
             assert np.allclose(stable_rest_pose(o)[1], [1, 0, 0, 0])
+
+
+def test_top_height_is_the_highest_hull_point_in_any_orientation():
+    """Support function of every primitive against the maximum over a dense surface sampling."""
+    import trimesh
+
+    from bgr.objects.mesh import hull_mesh, top_height
+    from bgr.objects.library import default_objects
+
+    rng = np.random.default_rng(0)
+    for spec in default_objects():
+        q = rng.normal(size=4)
+        q /= np.linalg.norm(q)
+        R = trimesh.transformations.quaternion_matrix(q)[:3, :3]
+        if spec.shape == "mesh":
+            pts = hull_mesh(spec).vertices
+        else:
+            pts = _surface_points(spec, 20000, rng)
+        expected = (pts @ R.T)[:, 2].max()
+        assert abs(top_height(spec, q) - expected) < 1.5e-3, spec.name
+
+
+def _surface_points(spec, n, rng):
+    """Points on the surface of a primitive in its canonical frame (independent of top_height)."""
+    d = rng.normal(size=(n, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    s = np.asarray(spec.size)
+    if spec.shape == "sphere":
+        return d * s[0]
+    if spec.shape == "ellipsoid":
+        return d * s
+    if spec.shape == "box":
+        return np.clip(d / np.abs(d).max(axis=1, keepdims=True), -1, 1) * s
+    r, h = s[0], s[1]
+    t = rng.uniform(-1, 1, size=n)
+    ring = d[:, :2] / np.linalg.norm(d[:, :2], axis=1, keepdims=True)
+    if spec.shape == "cylinder":
+        side = np.column_stack([ring * r, t * h])
+        cap = np.column_stack([ring * r * np.sqrt(rng.uniform(0, 1, size=(n, 1))), np.sign(t) * h])
+        return np.concatenate([side, cap])
+    cap = d * r + np.column_stack([np.zeros((n, 2)), np.sign(d[:, 2]) * h])      # capsule
+    return np.concatenate([np.column_stack([ring * r, t * h]), cap])

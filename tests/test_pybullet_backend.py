@@ -275,6 +275,27 @@ def test_fault_freezes_only_its_world_until_reset():
     assert not b.faults().any()
 
 
+def test_a_non_finite_world_is_flagged_and_rebuilt_clean_on_reset():
+    import pybullet as p
+
+    b = _backend(SceneSpec(robot=None, objects=(BOX,)), 2)
+    start = _poses([(0.5, 0.0, 0.1), (0.5, 0.0, 0.1)])
+    b.reset(np.arange(2), _none(2), start)
+    world = b._group.worlds[0]
+    p.resetBaseVelocity(world.object, [float("nan"), 0.0, 0.0], [0.0, 0.0, 0.0], physicsClientId=world.client)
+    b.hold(_none(2), 5)
+    assert b.faults().tolist() == [True, False] and b.fault_reason(0) == "non-finite state"
+    assert np.all(np.isfinite(b.object_state()[0]))                       # readings keep the last valid state
+    b.reset(np.arange(2), _none(2), start)                                 # world 0 gets a fresh client
+    assert b._group.worlds[0] is not world
+    b.hold(_none(2), 60)
+    pose, vel = b.object_state()
+    np.testing.assert_array_equal(pose[0], pose[1])
+    np.testing.assert_array_equal(vel[0], vel[1])
+    assert not b.faults().any()
+    b.close()
+
+
 def test_input_validation():
     b = _backend(SceneSpec(robot=None, objects=(BOX,)), 2)
     with pytest.raises(ValueError, match="object_pose"):
@@ -291,6 +312,8 @@ def test_input_validation():
         b.set_object_mass([0], [-1.0])
     with pytest.raises(ValueError, match="q_cmd"):
         b.step(np.zeros((2, 3, 1)), np.zeros((2, 3, 1)))
+    with pytest.raises(ValueError, match="T"):
+        b.step(np.zeros((2, 0, 0)), np.zeros((2, 0, 0)))
     with pytest.raises(ValueError, match="link_pose|no robot"):
         b.link_pose("base_link")
     with pytest.raises(ValueError, match="fault thresholds"):
@@ -323,6 +346,8 @@ def test_building_with_armature_warns_and_names_the_missing_feature(robot):
     with warnings.catch_warnings():
         warnings.simplefilter("error", RuntimeWarning)
         PybulletBackend(SceneSpec(robot=bare, objects=(SPHERE,)), 1, num_threads=1).close()
+    with pytest.warns(RuntimeWarning, match="restitution"):
+        PybulletBackend(SceneSpec(robot=None, objects=(SPHERE,), physics=PhysicsSpec(restitution=0.5)), 1).close()
 
 
 def test_joint_order_and_limits_read_back_by_name_match_the_urdf(robot, urdf_root):
@@ -352,8 +377,10 @@ def test_joints_map_by_name_not_by_engine_order(robot):
     poses = []
     for spec, qs in ((robot, q), (flipped, q[perm])):
         b = _backend(SceneSpec(robot=spec, objects=(SPHERE,), physics=ZERO_G), 1)
-        b.reset([0], qs[None], FAR_POSE[None])
+        qds = 0.01 * np.arange(1, robot.nq + 1)[perm if spec is flipped else slice(None)]
+        b.reset([0], qs[None], FAR_POSE[None], qd=qds[None])
         np.testing.assert_allclose(b.joint_state()[0][0], qs, atol=1e-12)
+        np.testing.assert_allclose(b.joint_state()[1][0], qds, atol=1e-12)
         poses.append(np.stack([b.link_pose(f"finger_r_link{k}")[0] for k in (4, 8, 12, 16, 20)]))
         b.close()
     np.testing.assert_allclose(poses[0], poses[1], atol=1e-12)
@@ -463,4 +490,25 @@ def test_raw_loop_reference_runs_the_same_model(robot):
     rate = b.raw_step_rate(50)
     assert rate > 0
     np.testing.assert_array_equal(np.concatenate(b.joint_state() + b.object_state(), axis=1), state)
+    b.close()
+
+
+def test_zero_kp_joint_tracks_the_velocity_command(robot):
+    # kp = 0, kd > 0: tau = kd (qd_cmd - qd), so in zero gravity the joint settles at qd_cmd (time constant I / kd).
+    names = list(robot.joint_names)
+    j = names.index("finger_r_joint7")
+    kp, kd = robot.stacked("kp").copy(), robot.stacked("kd").copy()
+    kp[j] = 0.0
+    b = _backend(SceneSpec(robot=robot, objects=(SPHERE,), physics=ZERO_G), 1)
+    b.set_gains([0], kp[None], kd[None])
+    home = robot.home.astype(float)
+    b.reset([0], home[None], FAR_POSE[None])
+    q_cmd = np.repeat(home[None, None], 50, axis=1)
+    qd_cmd = np.zeros_like(q_cmd)
+    qd_cmd[0, :, j] = 0.5
+    q_cmd[0, :, j] = home[j] + 0.5 * b.dt * np.arange(1, 51)       # consistent, though kp = 0 ignores it
+    b.step(q_cmd, qd_cmd)
+    q, qd = b.joint_state()
+    assert qd[0, j] == pytest.approx(0.5, rel=0.02)
+    assert q[0, j] - home[j] == pytest.approx(0.5 * 50 * b.dt, rel=0.05)
     b.close()

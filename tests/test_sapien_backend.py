@@ -322,15 +322,26 @@ def test_fault_stops_only_its_world_until_reset():
     b.apply_object_velocity([1], [[1e4, 0.0, 0.0, 0.0, 0.0, 0.0]])   # diverged: far above any real speed
     b.hold(_none(2), 21)
     np.testing.assert_array_equal(b.faults(), [False, True])
+    assert "object speed" in b.fault_reason(1) and b.fault_reason(0) == ""
     frozen = b.object_state()[0][1].copy()
     b.hold(_none(2), 21)
     np.testing.assert_array_equal(b.object_state()[0][1], frozen)   # world 1 stopped
     assert abs(b.object_state()[0][0, 2] - rest_height(BOX)) < 2e-3  # world 0 went on
     b.reset([1], _none(1), _upright(1, z=0.06))
-    assert not b.faults().any()
+    assert not b.faults().any() and b.fault_reason(1) == ""
     b.hold(_none(2), 21)
     assert not b.faults().any()
     b.close()
+
+
+def test_free_fall_off_the_table_is_not_a_fault():
+    # No floor below the table: an object knocked off it falls without end, which is physics, not divergence.
+    b = _backend(SceneSpec(robot=None, objects=(SPHERE,)), 1)
+    b.reset([0], _none(1), _upright(1, xy=(2.0, 2.0), z=0.5))
+    b.hold(_none(1), 3000)                      # 12 s: 118 m/s
+    _, vel = b.object_state()
+    assert vel[0, 2] == pytest.approx(-9.81 * 12.0, rel=1e-3)
+    assert not b.faults().any()
 
 
 def test_input_validation():
@@ -343,6 +354,8 @@ def test_input_validation():
         b.set_object_mass([5], [0.1])
     with pytest.raises(ValueError, match="step"):
         b.step(np.zeros((2, 3, 1)), np.zeros((2, 3, 1)))
+    with pytest.raises(ValueError, match="T must be"):
+        b.step(np.zeros((2, 0, 0)), np.zeros((2, 0, 0)))
     with pytest.raises(IndexError, match="object_index"):
         b.set_object([0], [3])
     with pytest.raises(ValueError, match="link"):
@@ -693,3 +706,14 @@ def test_robot_worlds_match_across_worker_processes(robot):
         b.close()
     for a, c in zip(*runs):
         np.testing.assert_array_equal(a, c)
+
+
+def test_a_diverging_joint_faults_its_world_only(robot):
+    b = _backend(SceneSpec(robot=robot, objects=(BOX,)), 2)
+    qd = np.zeros((2, robot.nq))
+    qd[1, -1] = 5e3                                            # rad/s: far beyond any servo
+    b.reset([0, 1], np.repeat(robot.home[None], 2, axis=0), np.repeat(_far_box(), 2, axis=0), qd=qd)
+    b.hold(np.repeat(robot.home[None], 2, axis=0), 5)
+    np.testing.assert_array_equal(b.faults(), [False, True])
+    assert "joint speed" in b.fault_reason(1)
+    b.close()

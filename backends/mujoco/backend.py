@@ -213,7 +213,8 @@ class MujocoBackend(Backend):
         if self._stale:
             active = np.flatnonzero(~self._fault)   # faulted worlds keep their last derived values
             if active.size:
-                self._batch.forward(None if active.size == self.num_envs else active, stage=int(mujoco.mjtStage.mjSTAGE_POS))
+                ids = None if active.size == self.num_envs else active
+                self._batch.forward(ids, stage=int(mujoco.mjtStage.mjSTAGE_POS))
             self._stale = False
 
     def joint_state(self):

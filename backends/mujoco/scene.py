@@ -147,7 +147,8 @@ def build_spec(scene: SceneSpec, object_index: int, scale: float = 1.0) -> mujoc
     opt.cone = cones[phys.mujoco_cone]
     opt.impratio = float(phys.mujoco_impratio)
     if phys.restitution != 0.0:
-        raise ValueError(f"PhysicsSpec.restitution: the MuJoCo backend models inelastic contacts only (0), got {phys.restitution}")
+        raise ValueError(
+            f"PhysicsSpec.restitution: the MuJoCo backend models inelastic contacts only (0), got {phys.restitution}")
 
     # Table: a static box whose top face passes through top_center, pitched about y.
     t = scene.table

@@ -1,11 +1,13 @@
 """The PyBullet backend: N worlds, one DIRECT client each, spread over worker processes.
 
 Semantics (see backends/base.py and docs/engines.md):
-- joints: default velocity motors disabled; before every physics step tau = pd_torque(q, qd,
-  q_cmd[k], qd_cmd[k], kp, kd, tau_g(q), effort) is applied with TORQUE_CONTROL, tau_g from
-  `calculateInverseDynamics` at zero velocity and acceleration (the robot's own gravity torque);
+- joints: default velocity motors disabled; before every physics step tau = pd_torque(q, qd+,
+  q_cmd[k], qd_cmd[k], kp, kd, tau_g(q), effort) - d qd+ is applied with TORQUE_CONTROL, tau_g from
+  `calculateInverseDynamics` at zero velocity and acceleration (the robot's own gravity torque) and
+  qd+ the end-of-step velocity of MuJoCo's implicit treatment of damping (servo.py);
 - passive damping and joint limits from the spec; armature is not available (warned at build);
-- friction and restitution: per-body coefficients chosen so Bullet's products give MuJoCo's pair values;
+- friction and restitution: per-body coefficients chosen so Bullet's products give MuJoCo's pair values
+  (Bullet's multibody restitution is unreliable and warned about when nonzero);
 - worlds with a non-finite state or a joint/object faster than the thresholds in `params` are
   flagged, keep their last valid state in every reading and are not stepped until reset.
 """
@@ -25,7 +27,7 @@ from bgr.backends.pybullet.group import (
     FAULT_REASONS, StateArrays, WorldGroup, state_arrays, state_layout, state_nbytes,
 )
 from bgr.backends.pybullet.workers import WorkerPool
-from bgr.backends.pybullet.world import armature_warning
+from bgr.backends.pybullet.world import fidelity_warnings
 from bgr.scene import SceneSpec
 
 
@@ -66,8 +68,7 @@ class PybulletBackend(Backend):
         super().__init__(scene, num_envs, num_threads=num_threads, seed=seed)
         if num_threads < 0:
             raise ValueError(f"num_threads: expected >= 0, got {num_threads}")
-        msg = armature_warning(scene)
-        if msg:
+        for msg in fidelity_warnings(scene):
             warnings.warn(msg, RuntimeWarning, stacklevel=2)
         self._urdf = robot_urdf_path(scene)
         robot = scene.robot
@@ -102,8 +103,8 @@ class PybulletBackend(Backend):
     def _call(self, method: str, env_ids: np.ndarray | None, *arrays):
         """Run WorldGroup.method on the worlds `env_ids` (None: all), arrays split along the world axis."""
         if self._group is not None:
-            ids = np.arange(self.num_envs) if env_ids is None else env_ids
-            return getattr(self._group, method)(*((ids,) if env_ids is not None else ()), *arrays)
+            head = () if env_ids is None else (env_ids,)
+            return getattr(self._group, method)(*head, *arrays)
         requests = {}
         for i, (start, stop) in enumerate(self._pool.blocks):
             if env_ids is None:
@@ -145,7 +146,8 @@ class PybulletBackend(Backend):
         if np.any(np.linalg.norm(pose[:, 3:], axis=1) < 1e-9):
             raise ValueError("reset(object_pose): quaternion (columns 3:7) must be non-zero")
         qd = np.zeros((n, self.nq)) if qd is None else self._rows("reset(qd)", qd, n, self.nq)
-        vel = np.zeros((n, 6)) if object_velocity is None else self._rows("reset(object_velocity)", object_velocity, n, 6)
+        vel = (np.zeros((n, 6)) if object_velocity is None
+               else self._rows("reset(object_velocity)", object_velocity, n, 6))
         if np.any(np.abs(qd) >= params.FAULT_JOINT_SPEED) or np.any(
                 np.linalg.norm(vel[:, :3], axis=1) >= params.FAULT_OBJECT_SPEED) or np.any(
                 np.linalg.norm(vel[:, 3:], axis=1) >= params.FAULT_OBJECT_SPIN):
@@ -174,8 +176,9 @@ class PybulletBackend(Backend):
             raise ValueError(f"step(qd_cmd): expected shape {q_cmd.shape}, got {qd_cmd.shape}")
         if not (np.all(np.isfinite(q_cmd)) and np.all(np.isfinite(qd_cmd))):
             raise ValueError("step: joint commands must be finite")
-        if q_cmd.shape[1]:
-            self._call("step", None, q_cmd, qd_cmd)
+        if q_cmd.shape[1] < 1:
+            raise ValueError("step: T (axis 1 of q_cmd) must be >= 1")
+        self._call("step", None, q_cmd, qd_cmd)
 
     def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
         return self.state.q.copy(), self.state.qd.copy()

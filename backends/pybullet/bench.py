@@ -9,6 +9,7 @@ built by the backend's own builder (same model), but no bgr code runs inside the
 from __future__ import annotations
 
 import time
+from itertools import chain
 
 import numpy as np
 import pybullet as p
@@ -21,7 +22,9 @@ def raw_step_rate(world: World, q_hold: np.ndarray, kp: np.ndarray, kd: np.ndarr
                   damping: np.ndarray, nstep: int) -> float:
     """Physics steps/s of `nstep` plain steps of `world` holding `q_hold` (spec order) with gains kp, kd.
 
-    The torque is the backend's (servo.py) written out inline: PD + gravity at the implicit velocity.
+    The torque is the backend's (servo.py) written out inline: PD + gravity at the implicit velocity
+    (gravity from inverse dynamics as is, which is exact for a level mount; a tilted one costs the
+    backend two extra setGravity calls per step that this loop leaves out).
     """
     if nstep < 1:
         raise ValueError(f"raw_step_rate: nstep must be >= 1, got {nstep}")
@@ -47,7 +50,8 @@ def raw_step_rate(world: World, q_hold: np.ndarray, kp: np.ndarray, kd: np.ndarr
         qd = np.array([s[1] for s in states])
         q_list = q.tolist()
         tau_g = np.asarray(p.calculateInverseDynamics(body, q_list, zero, zero, physicsClientId=c))
-        mass = np.array(p.calculateMassMatrix(body, q_list, physicsClientId=c))
+        rows = p.calculateMassMatrix(body, q_list, physicsClientId=c)
+        mass = np.fromiter(chain.from_iterable(rows), dtype=np.float64, count=n * n).reshape(n, n)
         force = kp_d * (q_cmd - q) - kd_d * qd - d_d * qd
         qd_next = qd + dt * lapack.dposv(mass + diag, force)[1]
         tau = np.clip(kp_d * (q_cmd - q) - kd_d * qd_next + tau_g, -eff_d, eff_d) - d_d * qd_next

@@ -90,6 +90,7 @@ class WorldGroup:
 
     def __init__(self, scene: SceneSpec, robot_urdf: str | None, object_indices, state: StateArrays):
         self.scene = scene
+        self.robot_urdf = robot_urdf
         self.worlds = [World(scene, robot_urdf, int(i)) for i in object_indices]
         self.state = state
         robot = scene.robot
@@ -152,7 +153,11 @@ class WorldGroup:
 
     # ------------------------------------------------------------- stepping
     def step(self, q_cmd: np.ndarray, qd_cmd: np.ndarray) -> None:
-        """T physics steps; before step k every joint gets tau = pd_torque(q, qd, q_cmd[:, k], qd_cmd[:, k], ...)."""
+        """T physics steps; before step k every joint gets the servo torque of q_cmd[:, k], qd_cmd[:, k] (servo.py).
+
+        Eq. 5 with gravity compensation, evaluated at the implicit end-of-step velocity; a world whose
+        joints turn non-finite or too fast is flagged before its torque is applied and not stepped again.
+        """
         n, horizon = q_cmd.shape[0], q_cmd.shape[1]
         active = [w for w in range(n) if not self.state.faults[w]]
         worlds = self.worlds
@@ -167,62 +172,75 @@ class WorldGroup:
             return
         # The servo loop works in Bullet's DoF order (what getJointStates, inverse dynamics and the
         # mass matrix use), so nothing is permuted per physics step; commands are permuted once here.
+        # Worlds are stepped one after the other, each through all T steps, so that one world's
+        # Bullet data stays in the CPU cache for the whole control period.
         perm = self.dof_perm
         qc_all, qdc_all = q_cmd[:, :, perm], qd_cmd[:, :, perm]
-        kp, kd, damping, effort = self.kp[:, perm], self.kd[:, perm], self.damping[perm], self.effort[perm]
+        kp, kd = self.kp[:, perm], self.kd[:, perm]
+        damping, effort = self.damping[perm], self.effort[perm]
         dt = self.scene.physics.dt
         diag = dt * (kd + damping)
-        nq = self.nq
-        q, qd, qdd, tau_g = (np.zeros((n, nq)) for _ in range(4))
-        zero = [0.0] * nq
-        damped = bool(np.any(damping != 0.0))
-        for k in range(horizon):
-            qc, qdc = qc_all[:, k], qdc_all[:, k]
-            read = []
-            for w in active:
-                world = worlds[w]
-                try:
-                    states = p.getJointStates(world.robot, world.dof_joints, physicsClientId=world.client)
-                except p.error:
-                    self._fault(w, ENGINE_ERROR)
-                    continue
-                q[w] = [s[0] for s in states]
-                qd[w] = [s[1] for s in states]
-                read.append(w)
-            finite = np.isfinite(q.sum(axis=1))               # a NaN or inf anywhere in the row
-            slow = np.abs(qd).max(axis=1) < params.FAULT_JOINT_SPEED   # False for NaN velocities too
-            force = kp * (qc - q) + kd * (qdc - qd)
-            if damped:
-                force -= damping * qd
-            alive = []
-            for w in read:
-                if not (finite[w] and slow[w]):
-                    self._fault(w, JOINT_SPEED if finite[w] and np.isfinite(qd[w]).all() else NONFINITE)
-                    continue
-                try:
-                    g, rows = worlds[w].dof_dynamics(q[w].tolist(), zero)
-                except p.error:
-                    self._fault(w, ENGINE_ERROR)
-                    continue
-                tau_g[w] = g
-                mass = np.fromiter(chain.from_iterable(rows), dtype=np.float64, count=nq * nq).reshape(nq, nq)
-                qdd[w] = implicit_acceleration(mass, force[w], diag[w])
-                alive.append(w)
-            tau = servo_torque(q, qd, qc, qdc, kp, kd, damping, tau_g, effort, qdd, dt)
-            for w in alive:
-                world = worlds[w]
-                try:
-                    p.setJointMotorControlArray(world.robot, world.dof_joints, p.TORQUE_CONTROL,
-                                                forces=tau[w].tolist(), physicsClientId=world.client)
-                    p.stepSimulation(physicsClientId=world.client)
-                except p.error:
-                    self._fault(w, ENGINE_ERROR)
-            active = [w for w in alive if not self.state.faults[w]]
+        done = []
+        for w in active:
+            reason = self._servo_world(worlds[w], qc_all[w], qdc_all[w], kp[w], kd[w], damping, effort, diag[w], dt)
+            if reason:
+                self._fault(w, reason)
+            else:
+                done.append(w)
+        active = done
         self.refresh(active)
 
+    def _servo_world(self, world: World, q_cmd, qd_cmd, kp, kd, damping, effort, diag, dt: float) -> int:
+        """Step one world through the T commands (DoF order); the fault reason that stopped it, or 0."""
+        body, client, joints = world.robot, world.client, world.dof_joints
+        nq = len(joints)
+        zero = [0.0] * nq
+        damped = bool(np.any(damping != 0.0))
+        try:
+            for k in range(q_cmd.shape[0]):
+                states = p.getJointStates(body, joints, physicsClientId=client)
+                q = np.array([s[0] for s in states])
+                qd = np.array([s[1] for s in states])
+                if not np.isfinite(q.sum()) or not np.isfinite(qd.sum()):
+                    return NONFINITE
+                if np.abs(qd).max() >= params.FAULT_JOINT_SPEED:
+                    return JOINT_SPEED
+                tau_g, rows = world.dof_dynamics(q.tolist(), zero)
+                mass = np.fromiter(chain.from_iterable(rows), dtype=np.float64, count=nq * nq).reshape(nq, nq)
+                force = kp * (q_cmd[k] - q) + kd * (qd_cmd[k] - qd)
+                if damped:
+                    force -= damping * qd
+                qdd = implicit_acceleration(mass, force, diag)
+                tau = servo_torque(q, qd, q_cmd[k], qd_cmd[k], kp, kd, damping, np.asarray(tau_g), effort, qdd, dt)
+                p.setJointMotorControlArray(body, joints, p.TORQUE_CONTROL, forces=tau.tolist(), physicsClientId=client)
+                p.stepSimulation(physicsClientId=client)
+        except p.error:
+            return ENGINE_ERROR
+        return 0
+
     # ------------------------------------------------------------- writing
+    def _rebuild(self, w: int) -> None:
+        """Replace world w by a fresh client with the same object, scale, mass and friction.
+
+        After a non-finite state or an engine error Bullet's internals (contact manifolds, broadphase
+        bounds, warm-start impulses) may hold NaNs that a state reset does not clear.
+        """
+        old = self.worlds[w]
+        mass, friction = old.object_mass()[0], old.object_friction
+        index, scale = old.object_index, old.object_scale
+        old.close()
+        new = World(self.scene, self.robot_urdf, index)
+        if scale != 1.0:
+            new.set_object(index, scale)
+        if np.isfinite(mass) and mass > 0:
+            new.set_object_mass(mass)
+        new.set_object_friction(friction)
+        self.worlds[w] = new
+
     def reset(self, ids, q, object_pose, qd, object_vel) -> None:
         for k, w in enumerate(ids):
+            if self.state.faults[w] and self.state.reason[w] in (NONFINITE, ENGINE_ERROR):
+                self._rebuild(w)
             world = self.worlds[w]
             if self.nq:
                 world.set_joints(q[k], qd[k])

@@ -39,6 +39,6 @@ def explicit_force(q, qd, q_cmd, qd_cmd, kp, kd, damping) -> np.ndarray:
 
 
 def servo_torque(q, qd, q_cmd, qd_cmd, kp, kd, damping, tau_g, effort, qdd, dt: float) -> np.ndarray:
-    """Total joint torque to apply for one step: clipped PD + gravity at the implicit velocity, minus passive damping."""
+    """Joint torque to apply for one step: clipped PD + gravity at the implicit velocity, minus passive damping."""
     qd_next = qd + dt * qdd
     return pd_torque(q, qd_next, q_cmd, qd_cmd, kp, kd, tau_g, effort) - damping * qd_next

@@ -1,14 +1,14 @@
 """One world of a scene in its own PyBullet DIRECT client: build it, read it, write it, step it.
 
 Everything about the robot is addressed by name (joint and link names from `getJointInfo`), never
-by Bullet's index order. Joint arrays here are in `RobotSpec.joint_names` order; Bullet's "DoF
-order" (movable joints by index) is used only for `calculateInverseDynamics`, which requires it.
+by Bullet's index order. Joint arrays here are in `RobotSpec.joint_names` order, except in
+`dof_dynamics` and `dof_joints`: Bullet's "DoF order" (movable joints by index), which inverse
+dynamics and the mass matrix require and the servo loop (group.py) works in.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from itertools import chain
 
 import numpy as np
 import pybullet as p
@@ -16,7 +16,6 @@ import pybullet as p
 from bgr.backends.base import Contacts
 from bgr.backends.pybullet import params
 from bgr.backends.pybullet.selfcollision import excluded_pairs
-from bgr.backends.pybullet.servo import implicit_acceleration
 from bgr.backends.pybullet.shapes import (
     create_object_shape, inertial_frame, is_hull, table_pose, table_rest_pose, wxyz_to_xyzw, xyzw_to_wxyz,
 )
@@ -39,8 +38,6 @@ class RobotLayout:
     contact_of_link: dict[int, int]   # Bullet link index -> index into HandSpec.contact_links
     lower: np.ndarray         # (nq,) joint limits read back from Bullet after the spec was applied
     upper: np.ndarray
-    urdf_lower: np.ndarray    # (nq,) limits of the URDF as Bullet loaded it
-    urdf_upper: np.ndarray
 
 
 def robot_layout(body: int, client: int, scene: SceneSpec) -> tuple[RobotLayout, dict[int, int], dict[int, bool]]:
@@ -85,24 +82,27 @@ def robot_layout(body: int, client: int, scene: SceneSpec) -> tuple[RobotLayout,
     layout = RobotLayout(
         joints=idx, dof_order=dof_order, links=links, contact_links=np.array(cl, dtype=int),
         contact_of_link={l: k for k, l in enumerate(cl)},
-        lower=np.zeros(len(idx)), upper=np.zeros(len(idx)),
-        urdf_lower=np.array([limits[j][0] for j in idx]), urdf_upper=np.array([limits[j][1] for j in idx]),
+        lower=np.array([limits[j][0] for j in idx]), upper=np.array([limits[j][1] for j in idx]),
     )
     return layout, parents, fixed
 
 
-def armature_warning(scene: SceneSpec) -> str | None:
-    """The build-time warning for spec fields PyBullet cannot represent (None when nothing is lost)."""
+def fidelity_warnings(scene: SceneSpec) -> list[str]:
+    """Build-time warnings for spec fields PyBullet cannot represent faithfully (empty when nothing is lost)."""
+    out = []
     robot = scene.robot
-    if robot is None:
-        return None
-    arm = robot.stacked("armature")
-    if np.any(arm != 0.0):
-        names = [n for n, a in zip(robot.joint_names, arm) if a != 0.0]
-        return (f"PyBullet backend: joint armature is not supported by PyBullet and is ignored for "
-                f"{len(names)} joints of robot {robot.name!r} (e.g. {names[0]!r}: {arm[arm != 0][0]} kg m^2); "
-                f"see docs/engines.md")
-    return None
+    if robot is not None:
+        arm = robot.stacked("armature")
+        if np.any(arm != 0.0):
+            names = [n for n, a in zip(robot.joint_names, arm) if a != 0.0]
+            out.append(f"PyBullet backend: joint armature is not supported by PyBullet and is ignored for "
+                       f"{len(names)} joints of robot {robot.name!r} (e.g. {names[0]!r}: {arm[arm != 0][0]} kg m^2); "
+                       f"see docs/engines.md")
+    if scene.physics.restitution > 0.0:
+        out.append(f"PyBullet backend: PhysicsSpec.restitution = {scene.physics.restitution} is passed to Bullet, "
+                   f"whose multibody restitution depends on impact timing (speculative contacts) and can be lost; "
+                   f"see docs/engines.md")
+    return out
 
 
 class World:
@@ -198,10 +198,10 @@ class World:
         spec = objects[int(object_index)]
         spec = spec if scale == 1.0 else spec.scaled(float(scale))
         # The new object takes the old one's pose; the first one rests upright on the table's centre.
+        pose = self.object_state()[0] if self.object >= 0 else None
         if self.object >= 0:
-            pose = self.object_state()[0]
             p.removeBody(self.object, physicsClientId=c)
-        else:
+        if pose is None or not np.all(np.isfinite(pose)):
             pose = table_rest_pose(self.scene.table, rest_height(spec))
         key = (int(object_index), float(scale))
         if key not in self._shape_cache:
@@ -214,6 +214,7 @@ class World:
         if self.object < 0:
             raise RuntimeError(f"object {spec.name!r}: PyBullet could not create its body")
         self.object_spec = spec
+        self.object_index, self.object_scale = int(object_index), float(scale)
         self._obj_moments = moments                    # at the spec mass
         self._obj_com, self._obj_quat = com, quat
         self._obj_offset = bool(np.any(com != 0.0) or np.any(quat[1:] != 0.0))
@@ -248,24 +249,6 @@ class World:
         states = p.getJointStates(self.robot, self._joint_list, physicsClientId=self.client)
         return np.array([s[0] for s in states]), np.array([s[1] for s in states])
 
-    def gravity_torque(self, q: np.ndarray) -> np.ndarray:
-        """The robot's own gravity torque at q (spec order): inverse dynamics at zero velocity and acceleration."""
-        q_dof = q[self._dof_perm].tolist()
-        zero = [0.0] * len(q_dof)
-        c = self.client
-        if self._gravity_in_base is None:
-            tau_dof = p.calculateInverseDynamics(self.robot, q_dof, zero, zero, physicsClientId=c)
-        else:
-            # Bullet's inverse dynamics takes gravity in the base frame (it ignores a tilted fixed base).
-            p.setGravity(*self._gravity_in_base, physicsClientId=c)
-            try:
-                tau_dof = p.calculateInverseDynamics(self.robot, q_dof, zero, zero, physicsClientId=c)
-            finally:
-                p.setGravity(*self.scene.physics.gravity, physicsClientId=c)
-        tau = np.empty(len(q_dof))
-        tau[self._dof_perm] = tau_dof
-        return tau
-
     def dof_dynamics(self, q_dof: list, zero: list):
         """Gravity torque (inverse dynamics at zero velocity and acceleration) and mass matrix rows at q, DoF order."""
         c = self.client
@@ -278,20 +261,6 @@ class World:
             finally:
                 p.setGravity(*self.scene.physics.gravity, physicsClientId=c)
         return tau_g, p.calculateMassMatrix(self.robot, q_dof, physicsClientId=c)
-
-    def implicit_acceleration(self, q: np.ndarray, force: np.ndarray, diag: np.ndarray) -> np.ndarray:
-        """Solve (M(q) + diag(diag)) qdd = force in spec order, M from Bullet (`calculateMassMatrix`)."""
-        dof = self._dof_perm
-        n = len(dof)
-        rows = p.calculateMassMatrix(self.robot, q[dof].tolist(), physicsClientId=self.client)
-        mass = np.fromiter(chain.from_iterable(rows), dtype=np.float64, count=n * n).reshape(n, n)
-        out = np.empty(n)
-        out[dof] = implicit_acceleration(mass, force[dof], diag[dof])
-        return out
-
-    def apply_torque(self, tau: np.ndarray) -> None:
-        p.setJointMotorControlArray(self.robot, self._joint_list, p.TORQUE_CONTROL, forces=tau.tolist(),
-                                    physicsClientId=self.client)
 
     def step(self) -> None:
         p.stepSimulation(physicsClientId=self.client)

@@ -10,8 +10,6 @@ state-changing call returns the shards' readouts, so the getters below answer lo
 from __future__ import annotations
 
 import os
-import shutil
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -24,23 +22,16 @@ from bgr.backends.sapien.world import PD_MODES
 from bgr.scene import SceneSpec
 
 
-def _robot_urdf(scene: SceneSpec, workdir: Path) -> str | None:
+def _robot_urdf(scene: SceneSpec) -> str | None:
     """Path of the robot's composed URDF without <visual> elements (SAPIEN builds render data for visuals)."""
     if scene.robot is None:
         return None
     from bgr.robot.urdf import composed_urdf
 
-    robot = scene.robot
-    urdf = composed_urdf(robot, visuals=False)
-    text = str(urdf)
-    if isinstance(urdf, Path) or (not text.lstrip().startswith("<") and text.endswith(".urdf")):
-        path = Path(text)
-        if not path.is_file():
-            raise FileNotFoundError(f"robot {robot.name!r} ({robot.source}): composed URDF {path} not found")
-        return str(path.resolve())
-    path = workdir / f"{robot.name}.urdf"
-    path.write_text(text)
-    return str(path)
+    path = Path(composed_urdf(scene.robot, visuals=False))
+    if not path.is_file():
+        raise FileNotFoundError(f"robot {scene.robot.name!r} ({scene.robot.source}): composed URDF {path} not found")
+    return str(path.resolve())
 
 
 def _shard_count(num_threads: int, num_envs: int) -> int:
@@ -51,7 +42,7 @@ def _shard_count(num_threads: int, num_envs: int) -> int:
 
 
 class SapienBackend(Backend):
-    """SAPIEN 3.0 / PhysX 5 CPU, no render system; SI joint PD with gravity compensation as explicit torques."""
+    """SAPIEN 3.0 / PhysX 5 CPU, no render system; Eq. 5 SI joint PD with gravity compensation (see world.py)."""
 
     name = "sapien"
 
@@ -63,19 +54,14 @@ class SapienBackend(Backend):
         self.pd_mode = pd_mode
         shards = _shard_count(self.num_threads, self.num_envs)
         self.notes = warn_engine_notes(scene)
-        self._workdir = Path(tempfile.mkdtemp(prefix="bgr_sapien_"))
-        self._pool = None
-        try:
-            urdf = _robot_urdf(scene, self._workdir)
-            self._pool = ShardPool(scene, self.num_envs, shards, urdf, pd_mode)
-        except BaseException:
-            self.close()
-            raise
+        self._pool = None            # close() (and __del__) stay safe if the pool fails to start
+        self._pool = ShardPool(scene, self.num_envs, shards, _robot_urdf(scene), pd_mode)
         self.num_shards = self._pool.num_shards
         n, nq, nl = self.num_envs, self.nq, len(self.contact_link_names)
         self._q, self._qd = np.zeros((n, nq)), np.zeros((n, nq))
         self._obj_pose, self._obj_vel = np.zeros((n, 7)), np.zeros((n, 6))
         self._flags, self._faults = np.zeros((n, nl), dtype=bool), np.zeros(n, dtype=bool)
+        self._reasons = [""] * n
         self._links: dict[str, np.ndarray] = {}
         self._store(self._pool.call_all("snapshot"))
 
@@ -90,6 +76,7 @@ class SapienBackend(Backend):
             self._q[a:b], self._qd[a:b] = snap.q, snap.qd
             self._obj_pose[a:b], self._obj_vel[a:b] = snap.obj_pose, snap.obj_vel
             self._flags[a:b], self._faults[a:b] = snap.flags, snap.faults
+            self._reasons[a:b] = snap.reasons
             for name, poses in snap.links.items():
                 self._links.setdefault(name, np.zeros((self.num_envs, 7)))[a:b] = poses
 
@@ -151,6 +138,10 @@ class SapienBackend(Backend):
             raise ValueError(f"step q_cmd: expected shape ({self.num_envs}, T, {self.nq}), got {q_cmd.shape}")
         if qd_cmd.shape != q_cmd.shape:
             raise ValueError(f"step qd_cmd: expected shape {q_cmd.shape} like q_cmd, got {qd_cmd.shape}")
+        if q_cmd.shape[1] < 1:
+            raise ValueError("step: T must be >= 1")
+        if not (np.all(np.isfinite(q_cmd)) and np.all(np.isfinite(qd_cmd))):
+            raise ValueError("step: q_cmd and qd_cmd must be finite")
         starts, sizes = self._pool.starts, self._pool.sizes
         args = [(q_cmd[a:a + m], qd_cmd[a:a + m]) for a, m in zip(starts, sizes)]
         self._store(self._pool.call("step", args))
@@ -178,6 +169,11 @@ class SapienBackend(Backend):
 
     def faults(self) -> np.ndarray:
         return self._faults.copy()
+
+    def fault_reason(self, env_id: int) -> str:
+        """Why world `env_id` is faulted ('' if it is not)."""
+        (i,) = self._env_ids([env_id])
+        return self._reasons[int(i)]
 
     def _on_shard0(self, method: str, *args):
         return self._pool.call(method, [args] + [None] * (self.num_shards - 1))[0]
@@ -232,10 +228,13 @@ class SapienBackend(Backend):
     def object_inertia(self) -> np.ndarray:
         return np.concatenate(self._pool.call_all("object_inertia"))
 
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:   # interpreter shutdown: the pool's pipes may already be gone
+            pass
+
     def close(self) -> None:
         if getattr(self, "_pool", None) is not None:
             self._pool.close()
             self._pool = None
-        if getattr(self, "_workdir", None) is not None:
-            shutil.rmtree(self._workdir, ignore_errors=True)
-            self._workdir = None

@@ -26,6 +26,7 @@ class Snapshot:
     obj_vel: np.ndarray     # (n, 6)
     flags: np.ndarray       # (n, L) bool
     faults: np.ndarray      # (n,) bool
+    reasons: list           # (n,) why each faulted world faulted ('' where it did not)
     links: dict             # link name -> (n, 7)
 
 
@@ -58,7 +59,7 @@ class WorldShard:
             faults[i] = w.faulted
             for name in self.watched:
                 links[name][i] = w.link_pose(name)
-        return Snapshot(q, qd, pose, vel, flags, faults, links)
+        return Snapshot(q, qd, pose, vel, flags, faults, [w.fault_reason for w in self.worlds], links)
 
     def watch(self, name: str) -> Snapshot:
         """Report link `name`'s pose in every snapshot from now on."""

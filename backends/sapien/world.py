@@ -23,15 +23,18 @@ from bgr.backends.sapien.selfcollision import ignore_masks
 from bgr.backends.sapien.servo import ServoGains, servo_step
 from bgr.backends.sapien.shapes import object_shapes, set_mass_properties, table_pose
 from bgr.control.pd import pd_torque
+from bgr.objects.mesh import rest_height
 from bgr.objects.spec import ObjectSpec
 from bgr.scene import SceneSpec
 
+PD_MODES = ("drive", "torque")
+NO_LIMIT = 3.4e38           # PhysX "no force limit"
 MAX_JOINT_SPEED = 1.0e4     # rad/s: PhysX clamps joint speed at 100 rad/s by default; bgr has no clamp
 MAX_BODY_SPEED = 1.0e4      # rad/s: PhysX clamps body angular speed at 100 rad/s by default
 FAULT_JOINT_SPEED = 1.0e3   # rad/s: a joint faster than this has diverged
-NO_LIMIT = 3.4e38           # PhysX "no force limit"
-PD_MODES = ("drive", "torque")
-FAULT_OBJECT_SPEED = 1.0e2  # m/s or rad/s: an object faster than this has diverged
+# m/s or rad/s: an object faster than this has diverged. Free fall gains 9.8 m/s per second, and an
+# object knocked off the table falls without end (there is no floor): 1e3 m/s takes 100 s to reach.
+FAULT_OBJECT_SPEED = 1.0e3
 ROBOT_COLLISION_ID = 1      # PhysX collision group word g3 shared by the robot's links (see selfcollision.py)
 # PhysX creates (speculative) contacts within the contact offset: 1 cm by default, which makes
 # neighbouring fingers cost solver rows all the time (a 27-DoF robot stepped ~2.5x slower).
@@ -97,6 +100,11 @@ class SapienWorld:
         self.scene.set_timestep(self.dt)
         self.system = self.scene.physx_system
         self.faulted = False
+        self.fault_reason = ""
+        # PhysX reports the contacts of the last step; after a reset they describe another state, and
+        # after set_object they point at the removed object (reading them would crash). Until the next
+        # step the world reports no contacts.
+        self._contacts_valid = False
         self._build_table()
         self.art = None
         self.nq = 0
@@ -106,6 +114,14 @@ class SapienWorld:
             self._build_robot(robot_urdf)
         self.obj_entity = None
         self.set_object(object_spec)
+        self.reset(scene.robot.home if scene.robot is not None else np.zeros(0), self.resting_pose(object_spec))
+
+    def resting_pose(self, spec: ObjectSpec) -> np.ndarray:
+        """The initial object pose: upright on the table top at its centre (the robot starts at home)."""
+        t = self.spec.table
+        up = np.array([np.sin(t.pitch), 0.0, np.cos(t.pitch)])
+        p = np.asarray(t.top_center, dtype=np.float64) + rest_height(spec) * up
+        return np.concatenate([p, [np.cos(t.pitch / 2), 0.0, np.sin(t.pitch / 2), 0.0]])
 
     # ---------------------------------------------------------------- build
     def _build_table(self) -> None:
@@ -211,6 +227,7 @@ class SapienWorld:
         ent.set_pose(pose)
         self.scene.add_entity(ent)
         self.obj_entity, self.obj, self.obj_spec = ent, body, spec
+        self._contacts_valid = False
         self._apply_friction()
 
     def set_object_mass(self, mass: float) -> None:
@@ -283,6 +300,8 @@ class SapienWorld:
         self.obj_entity.set_pose(sapien_pose(object_pose))
         self.set_object_velocity(np.zeros(6) if object_velocity is None else object_velocity)
         self.faulted = False
+        self.fault_reason = ""
+        self._contacts_valid = False
 
     def gains(self) -> tuple[np.ndarray, np.ndarray]:
         """Current kp, kd in bgr joint order."""
@@ -338,24 +357,28 @@ class SapienWorld:
         if art is None:
             for _ in range(len(q_cmd)):
                 scene.step()
+                self._contacts_valid = True
                 if self._object_diverged():
-                    self.faulted = True
-                    return
+                    return self._fault(f"object speed above {FAULT_OBJECT_SPEED:g} m/s or rad/s, or not finite")
             return
         qc, qdc = self._to_sapien(q_cmd), self._to_sapien(qd_cmd)
         write = self._write_drives if self.pd_mode == "drive" else self._write_torques
         for k in range(len(qc)):
             q, qd = art.get_qpos(), art.get_qvel()
             if self._joints_diverged(q, qd):
-                self.faulted = True
-                return
+                return self._fault(f"joint speed above {FAULT_JOINT_SPEED:g} rad/s, or joint state not finite")
             write(q, qd, qc[k], qdc[k], art.compute_passive_force(True, False))
             scene.step()
+            self._contacts_valid = True
             if self._object_diverged():
-                self.faulted = True
-                return
+                return self._fault(f"object speed above {FAULT_OBJECT_SPEED:g} m/s or rad/s, or not finite")
         if self._joints_diverged(art.get_qpos(), art.get_qvel()):
-            self.faulted = True
+            self._fault(f"joint speed above {FAULT_JOINT_SPEED:g} rad/s, or joint state not finite")
+
+    def _fault(self, reason: str) -> None:
+        """Flag the world; it stops advancing until reset."""
+        self.faulted = True
+        self.fault_reason = reason
 
     def _write_torques(self, q, qd, q_cmd, qd_cmd, tau_g) -> None:
         """"torque" mode: the clipped Eq. 5 torque, explicit, as joint force."""
@@ -388,6 +411,8 @@ class SapienWorld:
     # ------------------------------------------------------------- contacts
     def _hand_object_points(self):
         """Yield (link index, point, normal from hand into object, normal force, separation) per contact point."""
+        if not self._contacts_valid:
+            return
         obj, index, dt = self.obj, self.contact_index, self.dt
         for c in self.system.get_contacts():
             b0, b1 = c.bodies

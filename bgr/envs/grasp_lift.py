@@ -28,7 +28,7 @@ from bgr.hand.history import JointHistory
 from bgr.hand.targets import hand_targets, score_from_action, split_action
 from bgr.kinematics import palm_chain
 from bgr.objects.library import default_objects
-from bgr.objects.mesh import object_extent, rest_height
+from bgr.objects.mesh import stable_rest_pose, top_height
 from bgr.objects.spec import ObjectSpec
 from bgr.robot.loader import load_robot
 from bgr.robot.spec import RobotSpec
@@ -188,10 +188,11 @@ class GraspLiftEnv(EnvBase):
         objs = [self.scene.objects[i].scaled(s) for i, s in zip(draw.object_index, draw.object_scale)]
         be.set_object_mass(ids, np.array([o.mass for o in objs]) * draw.mass_factor)
         be.set_object_friction(ids, draw.friction)
-        rest = np.array([rest_height(o) for o in objs])
-        top = np.array([object_extent(o)[2] for o in objs]) - rest
-        z_rest = self.table_z + rest
-        pose = np.concatenate([draw.object_xy, z_rest[:, None], yaw_quat(draw.object_yaw)], axis=1)
+        rests = [stable_rest_pose(o) for o in objs]
+        quat = quat_mul(yaw_quat(draw.object_yaw), np.stack([q for _, q in rests]))
+        top = np.array([top_height(o, qi) for o, qi in zip(objs, quat)])
+        z_rest = self.table_z + np.array([h for h, _ in rests])
+        pose = np.concatenate([draw.object_xy, z_rest[:, None], quat], axis=1)
         q0 = np.tile(spec.home, (n, 1))
         be.reset(ids, q0, pose)
         gains = draw.gain_factor[:, None]

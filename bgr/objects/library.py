@@ -10,12 +10,13 @@ from __future__ import annotations
 
 import hashlib
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 import trimesh
 
+from bgr.objects.mesh import object_volume
 from bgr.objects.spec import ObjectSpec
 
 DENSITY = 500.0          # kg/m^3: light household objects (hollow containers, wood, plastic)
@@ -96,39 +97,54 @@ def _wedge() -> trimesh.Trimesh:
     return trimesh.convex.convex_hull(pts)
 
 
-def _mass(volume: float) -> float:
-    return float(np.clip(DENSITY * volume, *MASS_RANGE))
+RED, GREEN, BLUE = (0.8, 0.3, 0.2, 1.0), (0.3, 0.7, 0.3, 1.0), (0.2, 0.4, 0.8, 1.0)
+YELLOW, GREY = (0.9, 0.8, 0.2, 1.0), (0.6, 0.6, 0.6, 1.0)
+
+# (name, shape, size in ObjectSpec conventions, rgba): boxes by half extents, cylinders and capsules by
+# (radius, half length), spheres by radius, ellipsoids by semi-axes.
+_PRIMITIVES = (
+    ("cube_5", "box", (0.025, 0.025, 0.025), RED),
+    ("box_4x6x8", "box", (0.02, 0.03, 0.04), RED),
+    ("box_flat_10x6x3", "box", (0.05, 0.03, 0.015), RED),
+    ("box_bar_3x3x11", "box", (0.015, 0.015, 0.055), RED),
+    ("box_7x7x4", "box", (0.035, 0.035, 0.02), RED),
+    ("can_r33_h12", "cylinder", (0.033, 0.06), GREEN),
+    ("cyl_r4_h4", "cylinder", (0.04, 0.02), GREEN),
+    ("cyl_r16_h10", "cylinder", (0.016, 0.05), GREEN),
+    ("puck_r5_h3", "cylinder", (0.05, 0.015), GREEN),
+    ("sphere_r20", "sphere", (0.02,), BLUE),
+    ("sphere_r30", "sphere", (0.03,), BLUE),
+    ("sphere_r40", "sphere", (0.04,), BLUE),
+    ("sphere_r50", "sphere", (0.05,), BLUE),
+    ("capsule_r2_h3", "capsule", (0.02, 0.03), YELLOW),
+    ("capsule_r25_h2", "capsule", (0.025, 0.02), YELLOW),
+    ("capsule_r15_h4", "capsule", (0.015, 0.04), YELLOW),
+    ("ellipsoid_3x2x2", "ellipsoid", (0.03, 0.02, 0.02), YELLOW),
+    ("ellipsoid_4x3x25", "ellipsoid", (0.04, 0.03, 0.025), YELLOW),
+    ("ellipsoid_4x25x25", "ellipsoid", (0.04, 0.025, 0.025), YELLOW),
+)
+
+
+def _meshes() -> tuple[tuple[str, trimesh.Trimesh], ...]:
+    return (
+        ("pebble", _polyhedron(7, 0.035, 40)),
+        ("mug_hull", _mug()),
+        ("hex_prism", _prism(6, 0.03, 0.08)),
+        ("bottle_frustum", _frustum(0.035, 0.022, 0.11)),
+        ("wedge", _wedge()),
+        ("pebble_small", _polyhedron(11, 0.022, 24)),
+    )
 
 
 def default_objects() -> tuple[ObjectSpec, ...]:
-    """The default training set: 25 objects at stable rest in their canonical pose: boxes, cylinders, spheres, capsules, ellipsoids, meshes."""
-    pi = np.pi
-    specs: list[ObjectSpec] = []
+    """The default training set: 25 objects (boxes, cylinders, spheres, capsules, ellipsoids, 6 meshes).
 
-    def add(name, shape, size, volume, rgba, mesh_file=None):
-        specs.append(ObjectSpec(name=name, shape=shape, size=tuple(float(s) for s in size), mass=_mass(volume),
-                                friction=1.0, mesh_file=mesh_file, rgba=rgba))
-
-    red, green, blue, yellow, grey = (0.8, 0.3, 0.2, 1), (0.3, 0.7, 0.3, 1), (0.2, 0.4, 0.8, 1), (0.9, 0.8, 0.2, 1), (0.6, 0.6, 0.6, 1)
-    for name, he in [("cube_5", (0.025,) * 3), ("box_4x6x8", (0.02, 0.03, 0.04)), ("box_flat_10x6x3", (0.05, 0.03, 0.015)),
-                     ("box_bar_3x3x11", (0.015, 0.015, 0.055)), ("box_7x7x4", (0.035, 0.035, 0.02))]:
-        add(name, "box", he, 8 * np.prod(he), red)
-    for name, (r, h) in [("can_r33_h12", (0.033, 0.06)), ("cyl_r4_h4", (0.04, 0.02)), ("cyl_r16_h10", (0.016, 0.05)),
-                         ("puck_r5_h3", (0.05, 0.015))]:
-        add(name, "cylinder", (r, h), pi * r**2 * 2 * h, green)
-    for r in (0.02, 0.03, 0.04, 0.05):
-        add(f"sphere_r{round(r * 1000)}", "sphere", (r,), 4 / 3 * pi * r**3, blue)
-    for name, (r, h) in [("capsule_r2_h3", (0.02, 0.03)), ("capsule_r25_h2", (0.025, 0.02)), ("capsule_r15_h4", (0.015, 0.04))]:
-        add(name, "capsule", (r, h), pi * r**2 * 2 * h + 4 / 3 * pi * r**3, yellow)
-    for name, ax in [("ellipsoid_3x2x2", (0.03, 0.02, 0.02)), ("ellipsoid_4x3x25", (0.04, 0.03, 0.025)),
-                     ("ellipsoid_4x25x25", (0.04, 0.025, 0.025))]:
-        add(name, "ellipsoid", ax, 4 / 3 * pi * np.prod(ax), yellow)
-    for name, mesh in [("pebble", _polyhedron(7, 0.035, 40)), ("mug_hull", _mug()), ("hex_prism", _prism(6, 0.03, 0.08)),
-                       ("bottle_frustum", _frustum(0.035, 0.022, 0.11)), ("wedge", _wedge()),
-                       ("pebble_small", _polyhedron(11, 0.022, 24))]:
-        path = _write_mesh(name, mesh)
-        add(name, "mesh", (1.0,), mesh.convex_hull.volume, grey, mesh_file=path)
-    return tuple(specs)
+    Masses follow from a uniform density of DENSITY (clipped to MASS_RANGE). Every object but the
+    capsules rests stably in its canonical pose; `bgr.objects.mesh.stable_rest_pose` lays those down.
+    """
+    specs = [ObjectSpec(name, shape, size, rgba=rgba) for name, shape, size, rgba in _PRIMITIVES]
+    specs += [ObjectSpec(name, "mesh", (1.0,), mesh_file=_write_mesh(name, mesh), rgba=GREY) for name, mesh in _meshes()]
+    return tuple(replace(o, mass=float(np.clip(DENSITY * object_volume(o), *MASS_RANGE))) for o in specs)
 
 
 # ------------------------------------------------------------------ randomisation

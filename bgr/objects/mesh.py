@@ -224,3 +224,27 @@ def _mat_to_quat(r: np.ndarray) -> np.ndarray:
         q[1 + j] = (r[j, i] + r[i, j]) / (4 * x)
         q[1 + k] = (r[k, i] + r[i, k]) / (4 * x)
     return q / np.linalg.norm(q)
+
+
+def top_height(spec: ObjectSpec, quat) -> float:
+    """Height of the object's highest point above its origin when rotated by `quat` (wxyz).
+
+    The support function of the shape along world +z: what a top-down detector sees as the
+    object's top, relative to the object position.
+    """
+    w, x, y, z = np.asarray(quat, dtype=float) / np.linalg.norm(quat)
+    # Third row of the rotation matrix: world z expressed in the object frame.
+    u = np.array([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)])
+    s = np.asarray(spec.size, dtype=float)
+    if spec.shape == "box":
+        return float(np.abs(u) @ s)
+    if spec.shape == "sphere":
+        return float(s[0])
+    if spec.shape == "ellipsoid":
+        return float(np.linalg.norm(u * s))
+    if spec.shape == "cylinder":
+        return float(s[0] * np.sqrt(max(0.0, 1.0 - u[2] ** 2)) + s[1] * abs(u[2]))
+    if spec.shape == "capsule":
+        return float(s[0] + s[1] * abs(u[2]))
+    v, _ = convex_hull(spec.mesh_file, s[0])
+    return float((v @ u).max())

@@ -1,4 +1,4 @@
-"""Load a robot YAML into a validated, immutable `RobotSpec` (schema: docs in notes/robot_yaml.md).
+"""Load a robot YAML into a validated, immutable `RobotSpec` (schema: docs in docs/robot_yaml.md).
 
 Validation is strict: unknown or duplicate keys, wrong types or lengths, joints or links missing
 from the composed URDF, home / pre-grasp outside the limits are all `RobotSpecError`s whose message
@@ -48,7 +48,7 @@ _PALM = {"link": True, "pos": False, "rpy": False, "quat": False}
 _GAINS = {"kp": True, "kd": True, "effort": False, "armature": False, "damping": False}
 _ARM = {"base_link": True, "flange_link": True, "joints": True, "home": True, **_GAINS}
 _HAND = {"joints": True, **_GAINS, "v_max": True, "slow_down_distance": True, "pregrasp": True,
-         "palm": True, "contact_links": True, "synergy": False}
+         "close": False, "palm": True, "contact_links": True, "synergy": False}
 
 
 # ----------------------------------------------------------------------------- YAML
@@ -297,6 +297,7 @@ def load_robot(path_or_name: str | os.PathLike, asset_dir: str | os.PathLike | N
     hand_group = _group(r, hand_raw, "hand", hand_joints, model, limits)
     arm_home = _posture(r, arm_raw["home"], "arm.home", arm)
     pregrasp = _posture(r, hand_raw["pregrasp"], "hand.pregrasp", hand_group)
+    close = None if hand_raw.get("close") is None else _posture(r, hand_raw["close"], "hand.close", hand_group)
 
     palm_raw = r.mapping(hand_raw["palm"], "hand.palm", _PALM)
     palm_link = _link(r, palm_raw["link"], "hand.palm.link", model, hand_links, flange)
@@ -320,6 +321,7 @@ def load_robot(path_or_name: str | os.PathLike, asset_dir: str | os.PathLike | N
         slow_down_distance=r.number(hand_raw["slow_down_distance"], "hand.slow_down_distance", 0.0, strict=True),
         pregrasp=pregrasp,
         synergy_file=synergy_file,
+        close=close,
     )
     return RobotSpec(name=name, source=file, description=parts, arm=arm, hand=hand, arm_home=arm_home,
                      base_link=base, flange_link=flange, mount_pos=mount_pos, mount_quat=mount_quat)

@@ -32,6 +32,9 @@ def backend_name(request) -> str:
 @pytest.fixture
 def has_armature(backend_name) -> bool:
     """Whether this engine models joint armature (reflected rotor inertia); see docs/engines.md."""
+    if backend_name not in HAS_ARMATURE:
+        raise KeyError(f"backend {backend_name!r}: add whether it models joint armature to HAS_ARMATURE "
+                       f"in tests/conformance/conftest.py")
     return HAS_ARMATURE[backend_name]
 
 

@@ -47,8 +47,8 @@ def test_gravity_compensation_holds_the_arm_at_home(backend_name, make, robot, u
             drift[link] = max(drift[link], float(np.linalg.norm(b.link_pose(link)[0, :3] - start[link])))
         tip_drift = max(tip_drift, max(float(np.linalg.norm(b.link_pose(k)[0, :3] - tip0[k])) for k in tips))
     q_err = np.abs(b.joint_state()[0][0] - home[0])
-    measure("gravity comp: drift flange / palm / fingertips (mm, 2 s)",
-            f"{drift[links[0]] * 1e3:.3f} / {drift[links[1]] * 1e3:.3f} / {tip_drift * 1e3:.3f}")
+    measure("gravity comp: drift flange / palm / fingertips (um, 2 s)",
+            f"{drift[links[0]] * 1e6:.3f} / {drift[links[1]] * 1e6:.3f} / {tip_drift * 1e6:.3f}")
     assert not b.faults().any()
     for link in links:
         assert drift[link] < 1e-3, f"{link} drifted {drift[link] * 1e3:.3f} mm in {HOLD_S} s (joint errors {q_err.round(5)})"

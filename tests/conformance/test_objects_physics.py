@@ -39,13 +39,16 @@ SLIDES_M = 5e-3     # moved more than this along the slope in 1 s: sliding
 HOLDS_M = 1e-3      # moved less than this: holding
 
 
-def _slide(make, backend_name: str, pitch: float) -> tuple[float, float]:
+def _slide(make, backend_name: str, pitch: float, mu: float) -> tuple[float, float]:
     """Distance (m) the box slides down a table pitched by `pitch` in the 1 s after a 0.2 s settle, and its acceleration.
 
+    The box's friction is the spec's (INCLINE_MU) or, for another `mu`, set with set_object_friction.
     The acceleration is the curvature of a quadratic fit to the downhill position over that second.
     """
     table = TableSpec(pitch=pitch)
     b = make(backend_name, SceneSpec(robot=None, objects=(INCLINE_BOX,), table=table), 1)
+    if mu != INCLINE_MU:
+        b.set_object_friction([0], [mu])
     n = np.array([math.sin(pitch), 0.0, math.cos(pitch)])          # table normal, R_y(pitch) z
     down = np.array([math.cos(pitch), 0.0, -math.sin(pitch)])      # downhill along the surface
     pos = np.asarray(table.top_center) - 0.2 * down + INCLINE_BOX.size[2] * n
@@ -61,19 +64,25 @@ def _slide(make, backend_name: str, pitch: float) -> tuple[float, float]:
     return s[-1] - s[0], 2.0 * float(np.polyfit(t, s, 2)[0])
 
 
-def test_box_on_incline_starts_sliding_at_atan_mu(backend_name, make, measure):
-    """Coulomb: a box holds below pitch atan(mu), slides above (onset within 2 deg), at g (sin - mu cos) once sliding."""
-    crit = math.atan(INCLINE_MU)
-    moved = {d: _slide(make, backend_name, crit + math.radians(d)) for d in INCLINE_OFFSETS_DEG}
+@pytest.mark.parametrize("mu", [0.3, INCLINE_MU, 0.8], ids=lambda m: f"mu{m:g}")
+def test_box_on_incline_starts_sliding_at_atan_mu(backend_name, make, measure, mu):
+    """Coulomb: a box holds below pitch atan(mu), slides above (onset within 2 deg), at g (sin - mu cos) once sliding.
+
+    mu = 0.5 is the spec's friction; 0.3 and 0.8 are set at run time (set_object_friction). The table's
+    own friction stays 1.0, so the object's friction must govern the pair on every engine.
+    """
+    crit = math.atan(mu)
+    moved = {d: _slide(make, backend_name, crit + math.radians(d), mu) for d in INCLINE_OFFSETS_DEG}
     holds = [d for d, (s, _) in moved.items() if s < HOLDS_M]
     slides = [d for d, (s, _) in moved.items() if s > SLIDES_M]
     detail = {d: round(s * 1e3, 2) for d, (s, _) in moved.items()}
-    coulomb = {d: 9.81 * (math.sin(crit + math.radians(d)) - INCLINE_MU * math.cos(crit + math.radians(d)))
+    coulomb = {d: 9.81 * (math.sin(crit + math.radians(d)) - mu * math.cos(crit + math.radians(d)))
                for d in INCLINE_OFFSETS_DEG}
-    measure("incline: onset bracket (deg from atan mu)",
+    measure(f"incline mu={mu:g}: onset bracket (deg from atan mu)",
             f"holds at {max(holds, default=float('nan')):+.1f}, slides at {min(slides, default=float('nan')):+.1f}")
-    measure("incline: slide accel at +3 deg vs Coulomb 0.574",
-            f"{moved[3.0][1]:.3f} m/s^2")
+    measure(f"incline mu={mu:g}: accel at +3 deg (Coulomb {coulomb[3.0]:.3f})", f"{moved[3.0][1]:.3f} m/s^2")
+    measure(f"incline mu={mu:g}: mm slid in 1 s at -2/-1/-0.5/+0.5/+1 deg",
+            "/".join(f"{detail[d]:g}" for d in (-2, -1, -0.5, 0.5, 1)))
     for d in INCLINE_OFFSETS_DEG:
         if d <= -2.0:
             assert d in holds, f"box slid {detail[d]} mm in 1 s at atan(mu){d:+} deg (slide mm by offset: {detail})"

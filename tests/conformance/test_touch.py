@@ -109,3 +109,21 @@ def test_fingertip_touch_sets_one_flag_with_the_analytic_normal(backend_name, ma
     assert abs(force - weight) < 0.1 * weight, f"normal force {force:.4f} N, the resting ball weighs {weight:.4f} N"
     assert point_err < 2e-3, f"contact point {point_err * 1e3:.2f} mm from the analytic touch point"
     assert not b.faults().any()
+
+
+def test_a_near_miss_sets_no_flag(backend_name, make, robot, urdf):
+    """The same ball 1 mm off the fingertip, in zero gravity: no flag, no contact (speculative points do not count)."""
+    centre, normal, _ = touch_geometry(robot, urdf)
+    gap = 1e-3
+    ball = centre + normal * (DEPTH + gap)
+    physics = PhysicsSpec(gravity=(0.0, 0.0, 0.0))
+    b = make(backend_name, SceneSpec(robot=robot, objects=(BALL,), physics=physics), 1)
+    home = robot.home.astype(float)[None]
+    b.reset([0], home, np.concatenate([ball, [1.0, 0.0, 0.0, 0.0]])[None])
+    b.hold(home, SETTLE)
+    flags = b.contact_flags()[0]
+    got = [link for link, f in zip(robot.hand.contact_links, flags) if f]
+    assert not got, f"flags set on {got} with the ball {gap * 1e3} mm away from the fingertip"
+    assert len(b.contacts(0).points) == 0, "contacts() reports a contact across a 1 mm gap"
+    moved = np.linalg.norm(b.object_state()[0][0, :3] - ball)
+    assert moved < 1e-6, f"the untouched ball moved {moved * 1e3:.4f} mm"

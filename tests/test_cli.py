@@ -1,0 +1,55 @@
+"""The bgr command line: backend refusal, robot checks, and the evaluation report's stable keys."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from bgr.backends import available_backends
+from bgr.cli import main
+
+
+def run_cli(*args):
+    return subprocess.run([sys.executable, "-m", "bgr.cli", *args], capture_output=True, text=True, timeout=600)
+
+
+def test_unknown_backend_is_refused_with_the_available_list():
+    out = run_cli("eval", "--backend", "bulletproof", "--episodes", "1")
+    assert out.returncode != 0
+    assert "unknown backend 'bulletproof'" in out.stderr
+    for name in available_backends():
+        assert name in out.stderr
+
+
+def test_robots_check_prints_a_summary(capsys):
+    assert main(["robots", "check", "default"]) == 0
+    text = capsys.readouterr().out
+    assert "DoF: 27 (arm 7 + hand 20)" in text
+    assert "total mass" in text
+
+
+def test_robots_check_names_file_and_field_of_a_bad_yaml(tmp_path, capsys):
+    bad = tmp_path / "typo.yaml"
+    from importlib.resources import files
+
+    text = (files("bgr.robots") / "default.yaml").read_text()
+    bad.write_text(text.replace("v_max:", "vmax:").replace("file: default/", f"file: {files('bgr.robots')}/default/"))
+    assert main(["robots", "check", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert "typo.yaml" in err and "vmax" in err
+
+
+@pytest.mark.parametrize("backend", ["mujoco"])
+def test_eval_writes_results_with_stable_keys(tmp_path, backend):
+    out = run_cli("eval", "--backend", backend, "--policy", "scripted", "--episodes", "2", "--seed", "0",
+                  "--threads", "1", "--out", str(tmp_path))
+    assert out.returncode == 0, out.stderr
+    assert "objects grasped" in out.stdout
+    results = json.loads((tmp_path / "results.json").read_text())
+    for key in ("episodes", "objects_grasped", "per_attempt_success", "time_to_hold_s", "physics_faults",
+                "backend", "policy", "robot", "seed"):
+        assert key in results
+    assert results["episodes"] == 2 and results["backend"] == backend and results["seed"] == 0
+    for rate in ("objects_grasped", "per_attempt_success"):
+        assert 0.0 <= results[rate] <= 1.0
