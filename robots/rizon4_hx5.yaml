@@ -92,3 +92,10 @@ hand:
     finger_r_link19: 0.75
     finger_r_link20: 1.0
   synergy: null
+
+# The convex hulls of the vendor palm mesh and the thumb's second link (and, with the hand at
+# zero, the little finger's second link) overlap at every posture; no engine could tell these
+# contacts from real ones, so the pairs are excluded on all engines.
+collision_exclude:
+  - [hx5_d20_right_base, finger_r_link2]
+  - [hx5_d20_right_base, finger_r_link18]

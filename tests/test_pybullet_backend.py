@@ -25,7 +25,7 @@ from bgr.backends import make_backend  # noqa: E402
 from bgr.backends.pybullet import PybulletBackend  # noqa: E402
 from bgr.backends.pybullet.params import ROBOT_FRICTION, bullet_frictions, bullet_restitution  # noqa: E402
 from bgr.backends.pybullet.selfcollision import WORLD, excluded_pairs, weld_ids  # noqa: E402
-from bgr.backends.pybullet.servo import implicit_acceleration, servo_torque  # noqa: E402
+from bgr.backends.pybullet.servo import servo_torque  # noqa: E402
 from bgr.backends.pybullet.shapes import ellipsoid_vertices  # noqa: E402
 from bgr.control.pd import pd_torque  # noqa: E402
 from bgr.objects.spec import ObjectSpec  # noqa: E402
@@ -99,16 +99,43 @@ def test_implicit_servo_step_is_backward_euler_in_velocity():
     for _ in range(50):
         inertia, kp, kd, d, dt = rng.uniform(1e-6, 1e-1), rng.uniform(0, 100), rng.uniform(0, 10), \
             rng.uniform(0, 1), 0.004
-        q, qd, qc, qdc = rng.normal(size=4)
-        force = kp * (qc - q) + kd * (qdc - qd) - d * qd
-        qdd = implicit_acceleration(np.array([[inertia]]), np.array([force]), np.array([dt * (kd + d)]))
+        q, qd, qc, qdc, g = rng.normal(size=5)
+        tau = servo_torque(*(np.array([x]) for x in (q, qd, qc, qdc)), kp, kd, d, np.array([g]), np.inf,
+                           np.array([[inertia]]), dt)[0]
         v_next = (inertia * qd + dt * (kp * (qc - q) + kd * qdc)) / (inertia + dt * (kd + d))
-        assert qd + dt * qdd[0] == pytest.approx(v_next, rel=1e-9, abs=1e-12)
-        # The torque applied is Eq. 5 evaluated at that velocity (without clipping here) and passive damping.
-        tau = servo_torque(np.array([q]), np.array([qd]), np.array([qc]), np.array([qdc]), kp, kd, d, 0.0,
-                           np.inf, qdd, dt)
-        assert tau[0] == pytest.approx(pd_torque(q, v_next, qc, qdc, kp, kd, 0.0, np.inf) - d * v_next)
-        assert (tau[0] / inertia) == pytest.approx(qdd[0], rel=1e-9, abs=1e-9)   # Bullet then gives exactly qdd
+        # Eq. 5 (unclipped here) at that velocity, minus passive damping ...
+        assert tau == pytest.approx(pd_torque(q, v_next, qc, qdc, kp, kd, g, np.inf) - d * v_next, rel=1e-9, abs=1e-9)
+        # ... and Bullet, integrating tau against gravity (-g here), reaches exactly v+.
+        assert qd + dt * (tau - g) / inertia == pytest.approx(v_next, rel=1e-9, abs=1e-9)
+
+
+def test_saturated_joint_passes_on_its_clipped_force_not_its_gain():
+    # Two coupled joints; joint 0 has a huge gain and saturates at its effort, joint 1 holds its position.
+    mass = np.array([[2e-3, 8e-4], [8e-4, 5e-4]])
+    q, qd = np.array([0.0, 0.1]), np.array([0.2, -0.3])
+    q_cmd, qd_cmd = np.array([0.3, 0.1]), np.zeros(2)
+    kp, kd, effort, dt = np.array([1e9, 3.0]), np.array([0.16, 0.16]), np.array([2.0, 2.0]), 0.004
+    tau_g = np.array([0.05, -0.02])
+    tau = servo_torque(q, qd, q_cmd, qd_cmd, kp, kd, 0.0, tau_g, effort, mass, dt)
+    assert tau[0] == pytest.approx(2.0)                               # at the effort limit
+    # Joint 0 contributes its clipped force, joint 1 its PD with implicit damping (MuJoCo: a clamped
+    # actuator has no velocity derivative): (M + dt diag(0, kd1)) qdd = f - tau_g.
+    f1 = kp[1] * (q_cmd[1] - q[1]) + kd[1] * (qd_cmd[1] - qd[1]) + tau_g[1]
+    qdd = np.linalg.solve(mass + dt * np.diag([0.0, kd[1]]), np.array([2.0, f1]) - tau_g)
+    v1 = qd[1] + dt * qdd[1]
+    assert tau[1] == pytest.approx(kp[1] * (q_cmd[1] - q[1]) - kd[1] * v1 + tau_g[1], rel=1e-9)
+    assert abs(tau[1]) < effort[1]
+
+
+def test_light_joint_with_a_large_error_moves_at_the_implicit_velocity_not_a_full_effort_kick():
+    # I = 6.5e-6 kg m^2, kp = 3, kd = 0.16, effort 2 N m, error 1 rad: explicitly 3 N m > effort, but at the
+    # implicit velocity v+ = dt kp e / (I + dt kd) the PD torque is well inside the limit.
+    inertia, kp, kd, effort, dt = 6.5e-6, 3.0, 0.16, 2.0, 0.004
+    tau = servo_torque(np.zeros(1), np.zeros(1), np.ones(1), np.zeros(1), kp, kd, 0.0, np.zeros(1), effort,
+                       np.array([[inertia]]), dt)[0]
+    v_next = dt * kp / (inertia + dt * kd)
+    assert tau == pytest.approx(kp - kd * v_next, rel=1e-9) and abs(tau) < effort
+    assert dt * tau / inertia == pytest.approx(v_next, rel=1e-9)        # ~18.6 rad/s, not 2 dt / I = 1231 rad/s
 
 
 def test_implicit_servo_is_stable_where_explicit_pd_diverges():
@@ -117,8 +144,9 @@ def test_implicit_servo_is_stable_where_explicit_pd_diverges():
     q_imp = q_exp = 0.1
     v_imp = v_exp = 0.0
     for _ in range(50):
-        qdd = implicit_acceleration(np.array([[inertia]]), np.array([-kp * q_imp - kd * v_imp]), np.array([dt * kd]))[0]
-        v_imp += dt * qdd
+        tau = servo_torque(np.array([q_imp]), np.array([v_imp]), np.zeros(1), np.zeros(1), kp, kd, 0.0,
+                           np.zeros(1), np.inf, np.array([[inertia]]), dt)[0]
+        v_imp += dt * tau / inertia
         q_imp += dt * v_imp
         v_exp += dt * (-kp * q_exp - kd * v_exp) / inertia
         q_exp += dt * v_exp

@@ -111,9 +111,9 @@ def test_yaml12_exponent_and_rpy(tmp_path):
 
 
 def test_limits_override(tmp_path):
-    spec = load_robot(write(tmp_path, edited(limits={"joint1": [-1.5, 1.5], "finger_r_joint6": [0.1, 1.0]})))
+    spec = load_robot(write(tmp_path, edited(limits={"joint1": [-1.5, 1.5], "finger_r_joint6": [0.1, 1.9]})))
     assert (spec.arm.lower[0], spec.arm.upper[0]) == (-1.5, 1.5)
-    assert (spec.hand.group.lower[5], spec.hand.group.upper[5]) == (0.1, 1.0)
+    assert (spec.hand.group.lower[5], spec.hand.group.upper[5]) == (0.1, 1.9)
     text = composed_urdf(spec, directory=tmp_path).read_text()
     assert re.search(r'<joint name="joint1".*?lower="-1.5" upper="1.5"', text, re.S)
 
@@ -238,3 +238,20 @@ def test_synergy_file_checked(tmp_path):
     np.savez(tmp_path / "bad.npz", mean=np.zeros(n), basis=np.eye(n - 1))
     expect_error(write(tmp_path, edited(hand__synergy="bad.npz")), "hand.synergy", "basis (k, 20)")
     expect_error(write(tmp_path, edited(hand__synergy="none.npz")), "hand.synergy", "file not found")
+
+
+def test_collision_exclude_pairs_are_read_and_checked(tmp_path):
+    from importlib.resources import files
+
+    from bgr.robot.loader import load_robot
+    from bgr.robot.spec import RobotSpecError
+
+    text = (files("bgr.robots") / "default.yaml").read_text()
+    text = text.replace("file: default/", f"file: {files('bgr.robots')}/default/")
+    good = tmp_path / "good.yaml"
+    good.write_text(text + "\ncollision_exclude:\n  - [hx5_d20_right_base, finger_r_link2]\n")
+    assert load_robot(good).collision_exclude == (("hx5_d20_right_base", "finger_r_link2"),)
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(text + "\ncollision_exclude:\n  - [hx5_d20_right_base, no_such_link]\n")
+    with pytest.raises(RobotSpecError, match=r"bad\.yaml.*collision_exclude\[0\]\[1\].*no_such_link"):
+        load_robot(bad)

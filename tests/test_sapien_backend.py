@@ -23,7 +23,8 @@ pytest.importorskip("sapien")
 
 from bgr.backends import make_backend  # noqa: E402
 from bgr.backends.sapien import SapienBackend  # noqa: E402
-from bgr.backends.sapien.friction import ROBOT_FRICTION, mujoco_pair_frictions, pair_friction, physx_frictions  # noqa: E402
+from bgr.backends.sapien.friction import (  # noqa: E402
+    ROBOT_FRICTION, mujoco_pair_frictions, pair_friction, physx_frictions)
 from bgr.backends.sapien.notes import SapienFidelityWarning  # noqa: E402
 from bgr.backends.sapien.selfcollision import excluded_pairs, ignore_cliques, ignore_masks  # noqa: E402
 from bgr.backends.sapien.servo import ServoGains, servo_step, servo_torque  # noqa: E402
@@ -414,32 +415,50 @@ class _Urdf:
                 t = t @ r
         return t
 
-    def distal_axis_inertia(self, joint: str) -> float:
-        """Inertia about `joint`'s axis of its child link plus links fixed to it (a distal joint: no moving joint below)."""
-        j = self.joints[joint]
-        axis = _floats(j.find("axis"), "xyz", "1 0 0")
-        axis /= np.linalg.norm(axis)
-        total, stack = 0.0, [(j.find("child").get("link"), np.eye(4))]
+    def children(self, link: str) -> list:
+        return [j for j in self.joints.values() if j.find("parent").get("link") == link]
+
+    def is_distal(self, joint: str) -> bool:
+        """No moving joint below `joint`: its child and what is fixed to it move as one body."""
+        stack = [self.joints[joint].find("child").get("link")]
         while stack:
-            name, t = stack.pop()
-            ine = self.links[name].find("inertial")
-            if ine is not None:
-                org, i = ine.find("origin"), ine.find("inertia")
-                v = {k: float(i.get(k, "0")) for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
-                ic = np.array([[v["ixx"], v["ixy"], v["ixz"]], [v["ixy"], v["iyy"], v["iyz"]], [v["ixz"], v["iyz"], v["izz"]]])
-                rot = t[:3, :3] @ _rpy(*_floats(org, "rpy", "0 0 0"))
-                c = t[:3, :3] @ _floats(org, "xyz", "0 0 0") + t[:3, 3]
-                m = float(ine.find("mass").get("value"))
-                total += axis @ (rot @ ic @ rot.T + m * (c @ c * np.eye(3) - np.outer(c, c))) @ axis
-            for cj in self.joints.values():
-                if cj.find("parent").get("link") == name:
-                    if cj.get("type") != "fixed":
-                        raise ValueError(f"{joint} is not distal: {cj.get('name')} moves below it")
-                    org = cj.find("origin")
-                    m4 = np.eye(4)
-                    m4[:3, :3], m4[:3, 3] = _rpy(*_floats(org, "rpy", "0 0 0")), _floats(org, "xyz", "0 0 0")
-                    stack.append((cj.find("child").get("link"), t @ m4))
-        return total
+            for j in self.children(stack.pop()):
+                if j.get("type") != "fixed":
+                    return False
+                stack.append(j.find("child").get("link"))
+        return True
+
+    def inertial(self, link: str):
+        """(mass, centre of mass, inertia tensor about it) in the link frame, or None."""
+        ine = self.links[link].find("inertial")
+        if ine is None:
+            return None
+        org, i = ine.find("origin"), ine.find("inertia")
+        v = {k: float(i.get(k, "0")) for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
+        tensor = np.array([[v["ixx"], v["ixy"], v["ixz"]], [v["ixy"], v["iyy"], v["iyz"]],
+                           [v["ixz"], v["iyz"], v["izz"]]])
+        rot = _rpy(*_floats(org, "rpy", "0 0 0"))
+        return float(ine.find("mass").get("value")), _floats(org, "xyz", "0 0 0"), rot @ tensor @ rot.T
+
+    def axis_inertia(self, joint: str, q: dict, base: np.ndarray) -> float:
+        """Inertia about `joint`'s axis of everything below it, the other joints locked at q (kg m^2)."""
+        j = self.joints[joint]
+        child = j.find("child").get("link")
+        tj = self.fk(child, q, base)
+        axis = _floats(j.find("axis"), "xyz", "1 0 0")
+        axis = tj[:3, :3] @ (axis / np.linalg.norm(axis))
+        total, stack = 0.0, [child]
+        while stack:
+            link = stack.pop()
+            stack += [c.find("child").get("link") for c in self.children(link)]
+            ine = self.inertial(link)
+            if ine is None:
+                continue
+            mass, com, tensor = ine
+            t = self.fk(link, q, base)
+            r = np.cross(t[:3, :3] @ com + t[:3, 3] - tj[:3, 3], axis)
+            total += axis @ t[:3, :3] @ tensor @ t[:3, :3].T @ axis + mass * r @ r
+        return float(total)
 
 
 @pytest.fixture(scope="module")
@@ -498,7 +517,8 @@ def test_joint_order_and_limits_by_name_match_the_urdf(robot, urdf):
 def _mat_quat(r):
     w = np.sqrt(max(1e-12, 1 + np.trace(r))) / 2
     if w > 1e-3:
-        return np.array([w, (r[2, 1] - r[1, 2]) / (4 * w), (r[0, 2] - r[2, 0]) / (4 * w), (r[1, 0] - r[0, 1]) / (4 * w)])
+        return np.array([w, (r[2, 1] - r[1, 2]) / (4 * w), (r[0, 2] - r[2, 0]) / (4 * w),
+                         (r[1, 0] - r[0, 1]) / (4 * w)])
     i = int(np.argmax(np.diag(r)))
     j, k = (i + 1) % 3, (i + 2) % 3
     x = np.sqrt(1 + r[i, i] - r[j, j] - r[k, k]) / 2
@@ -520,18 +540,16 @@ def _analytic_step(t, kp, kd, inertia):
 
 def _distal_hand_joint(robot, urdf):
     for name in robot.hand.group.joints:
-        try:
-            urdf.distal_axis_inertia(name)
+        if urdf.is_distal(name):
             return name
-        except ValueError:
-            continue
     raise AssertionError("the hand has no distal joint")
 
 
 def _with_kd(robot, factor):
     """The robot with every kd scaled by `factor` (an underdamped servo shows overshoot)."""
     a, h = robot.arm, robot.hand
-    return replace(robot, arm=replace(a, kd=a.kd * factor), hand=replace(h, group=replace(h.group, kd=h.group.kd * factor)))
+    hand = replace(h, group=replace(h.group, kd=h.group.kd * factor))
+    return replace(robot, arm=replace(a, kd=a.kd * factor), hand=hand)
 
 
 @pytest.mark.parametrize("pd_mode", ["drive", "torque"])
@@ -547,12 +565,11 @@ def test_pd_step_response_matches_second_order(robot, urdf, which, kd_factor, pd
     kp, kd = r.stacked("kp")[i], r.stacked("kd")[i]
     d, arm = r.stacked("damping")[i], r.stacked("armature")[i]
     q0 = r.home.copy()
+    inertia = urdf.axis_inertia(name, dict(zip(r.joint_names, q0)), _mount(r)) + arm
     if which == "hand":
-        inertia = urdf.distal_axis_inertia(name) + arm
         lo, hi = r.stacked("lower")[i], r.stacked("upper")[i]
         step = 0.25 * (hi - lo) * (1 if q0[i] < 0.5 * (lo + hi) else -1)
     else:
-        inertia = _subtree_axis_inertia(urdf, name, dict(zip(r.joint_names, q0)), _mount(r)) + arm
         step = 0.2
     b = _backend(SceneSpec(robot=r, objects=(BOX,), physics=PhysicsSpec(gravity=(0.0, 0.0, 0.0))), 1, pd_mode=pd_mode)
     b.reset([0], q0[None], _far_box())
@@ -576,36 +593,9 @@ def test_pd_step_response_matches_second_order(robot, urdf, which, kd_factor, pd
     b.close()
 
 
-def _subtree_axis_inertia(urdf: _Urdf, joint: str, q: dict, base: np.ndarray) -> float:
-    """Inertia about `joint`'s axis of everything below it, the other joints locked at q."""
-    j = urdf.joints[joint]
-    child = j.find("child").get("link")
-    tj = urdf.fk(child, q, base)
-    axis = tj[:3, :3] @ (_floats(j.find("axis"), "xyz", "1 0 0") / np.linalg.norm(_floats(j.find("axis"), "xyz", "1 0 0")))
-    p = tj[:3, 3]
-    below, stack = [], [child]
-    while stack:
-        n = stack.pop()
-        below.append(n)
-        stack += [c.find("child").get("link") for c in urdf.joints.values() if c.find("parent").get("link") == n]
-    total = 0.0
-    for link in below:
-        ine = urdf.links[link].find("inertial")
-        if ine is None:
-            continue
-        t = urdf.fk(link, q, base)
-        org, i = ine.find("origin"), ine.find("inertia")
-        v = {k: float(i.get(k, "0")) for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
-        ic = np.array([[v["ixx"], v["ixy"], v["ixz"]], [v["ixy"], v["iyy"], v["iyz"]], [v["ixz"], v["iyz"], v["izz"]]])
-        rot = t[:3, :3] @ _rpy(*_floats(org, "rpy", "0 0 0"))
-        c = t[:3, :3] @ _floats(org, "xyz", "0 0 0") + t[:3, 3]
-        r = np.cross(c - p, axis)
-        total += axis @ rot @ ic @ rot.T @ axis + float(ine.find("mass").get("value")) * r @ r
-    return float(total)
-
-
-def test_effort_clipping_limits_the_joint_torque(robot, urdf):
-    # A saturated servo is a constant torque: x = effort t^2 / (2 I) while the command is far away.
+@pytest.mark.parametrize("pd_mode", ["drive", "torque"])
+def test_effort_clipping_limits_the_joint_torque(robot, urdf, pd_mode):
+    # A saturated servo is a constant torque: constant acceleration effort / I while the command is far away.
     name = _distal_hand_joint(robot, urdf)
     i = robot.joint_names.index(name)
     effort = 0.002                                           # N m, far below kp * error
@@ -613,8 +603,10 @@ def test_effort_clipping_limits_the_joint_torque(robot, urdf):
     eff = hand.group.effort.copy()
     eff[hand.group.joints.index(name)] = effort
     small = replace(robot, hand=replace(hand, group=replace(hand.group, effort=eff)))
-    inertia = urdf.distal_axis_inertia(name) + robot.stacked("armature")[i]
-    b = _backend(SceneSpec(robot=small, objects=(BOX,), physics=PhysicsSpec(gravity=(0.0, 0.0, 0.0))), 1)
+    named = dict(zip(robot.joint_names, robot.home))
+    inertia = urdf.axis_inertia(name, named, _mount(robot)) + robot.stacked("armature")[i]
+    b = _backend(SceneSpec(robot=small, objects=(BOX,), physics=PhysicsSpec(gravity=(0.0, 0.0, 0.0))), 1,
+                 pd_mode=pd_mode)
     q0 = robot.home.copy()
     lo, hi = robot.stacked("lower")[i], robot.stacked("upper")[i]
     sign = 1.0 if q0[i] < 0.5 * (lo + hi) else -1.0
@@ -624,9 +616,20 @@ def test_effort_clipping_limits_the_joint_torque(robot, urdf):
     n = 10
     b.hold(target[None], n)
     moved = sign * (b.joint_state()[0][0, i] - q0[i])
-    t = n * b.dt
-    # passive damping d also sits inside the drive's clip; it is small at these speeds
-    assert moved == pytest.approx(effort * t**2 / (2 * inertia), rel=0.15)
+    # PhysX integrates semi-implicitly (v_k = k a dt, x_n = sum v_k dt): x_n = a dt^2 n (n + 1) / 2,
+    # the continuous a t^2 / 2 plus 10 % at n = 10
+    assert moved == pytest.approx(effort / inertia * b.dt**2 * n * (n + 1) / 2, rel=0.02)
+    b.close()
+
+
+def test_low_object_friction_warns_once(robot):
+    b = _backend(SceneSpec(robot=robot, objects=(BOX,)), 2)
+    with pytest.warns(SapienFidelityWarning, match="robot-table"):
+        b.set_object_friction([0, 1], [0.3, 0.8])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        b.set_object_friction([0], [0.2])     # once per backend
+        b.set_object_friction([1], [0.9])     # exact: no warning
     b.close()
 
 

@@ -115,6 +115,8 @@ def _robot_spec(scene: SceneSpec) -> mujoco.MjSpec:
     for b in spec.bodies:
         if b.name != "world":
             b.gravcomp = 1.0
+    for a, b in robot.collision_exclude:
+        spec.add_exclude(bodyname1=a, bodyname2=b)
     return spec
 
 

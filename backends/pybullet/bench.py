@@ -22,7 +22,7 @@ def raw_step_rate(world: World, q_hold: np.ndarray, kp: np.ndarray, kd: np.ndarr
                   damping: np.ndarray, nstep: int) -> float:
     """Physics steps/s of `nstep` plain steps of `world` holding `q_hold` (spec order) with gains kp, kd.
 
-    The torque is the backend's (servo.py) written out inline: PD + gravity at the implicit velocity
+    The torque is the backend's (servo.py) written out inline: Eq. 5 + gravity at the implicit velocity
     (gravity from inverse dynamics as is, which is exact for a level mount; a tilted one costs the
     backend two extra setGravity calls per step that this loop leaves out).
     """
@@ -40,7 +40,6 @@ def raw_step_rate(world: World, q_hold: np.ndarray, kp: np.ndarray, kd: np.ndarr
     kp_d, kd_d, eff_d, q_cmd = kp[spec_of_dof], kd[spec_of_dof], effort[spec_of_dof], q_hold[spec_of_dof]
     d_d = damping[spec_of_dof]
     n = len(joints)
-    diag = np.diag(world.scene.physics.dt * (kd_d + d_d))
     dt = world.scene.physics.dt
     zero = [0.0] * n
     t0 = time.perf_counter()
@@ -52,9 +51,22 @@ def raw_step_rate(world: World, q_hold: np.ndarray, kp: np.ndarray, kd: np.ndarr
         tau_g = np.asarray(p.calculateInverseDynamics(body, q_list, zero, zero, physicsClientId=c))
         rows = p.calculateMassMatrix(body, q_list, physicsClientId=c)
         mass = np.fromiter(chain.from_iterable(rows), dtype=np.float64, count=n * n).reshape(n, n)
-        force = kp_d * (q_cmd - q) - kd_d * qd - d_d * qd
-        qd_next = qd + dt * lapack.dposv(mass + diag, force)[1]
-        tau = np.clip(kp_d * (q_cmd - q) - kd_d * qd_next + tau_g, -eff_d, eff_d) - d_d * qd_next
+        static = kp_d * (q_cmd - q) + tau_g
+        fixed = np.zeros(n, dtype=bool)
+        tau_fixed = np.zeros(n)
+        for _ in range(n + 1):                     # the clipped implicit PD, active set as in servo.py
+            a = mass.copy()
+            a.flat[::n + 1] += dt * (np.where(fixed, 0.0, kd_d) + d_d)
+            actuator = np.where(fixed, tau_fixed, static - kd_d * qd)
+            qd_next = qd + dt * lapack.dposv(a, actuator - tau_g - d_d * qd, overwrite_a=1)[1]
+            wanted = static - kd_d * qd_next
+            ratio = np.where(fixed, 0.0, np.abs(wanted) / eff_d)
+            if ratio.max() <= 1.0:
+                break
+            over = ratio >= max(1.0, 0.5 * ratio.max())
+            fixed |= over
+            tau_fixed = np.where(over, np.clip(wanted, -eff_d, eff_d), tau_fixed)
+        tau = np.where(fixed, tau_fixed, np.clip(wanted, -eff_d, eff_d)) - d_d * qd_next
         p.setJointMotorControlArray(body, joints, p.TORQUE_CONTROL, forces=tau.tolist(), physicsClientId=c)
         p.stepSimulation(physicsClientId=c)
     return nstep / (time.perf_counter() - t0)

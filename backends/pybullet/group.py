@@ -6,6 +6,7 @@ its state rows into arrays the backend reads without a round trip (shared memory
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from itertools import chain
 
@@ -14,7 +15,7 @@ import pybullet as p
 
 from bgr.backends.base import Contacts
 from bgr.backends.pybullet import params
-from bgr.backends.pybullet.servo import implicit_acceleration, servo_torque
+from bgr.backends.pybullet.servo import servo_torque
 from bgr.backends.pybullet.world import World
 from bgr.scene import SceneSpec
 
@@ -71,16 +72,17 @@ NONFINITE, JOINT_SPEED, OBJECT_SPEED, ENGINE_ERROR = 1, 2, 3, 4
 
 def joint_fault(q: np.ndarray, qd: np.ndarray) -> int:
     """Fault reason of a joint state (0: valid)."""
-    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
+    if not math.isfinite(float(q.sum()) + float(qd.sum())):
         return NONFINITE
-    return JOINT_SPEED if np.any(np.abs(qd) >= params.FAULT_JOINT_SPEED) else 0
+    return JOINT_SPEED if qd.size and float(np.abs(qd).max()) >= params.FAULT_JOINT_SPEED else 0
 
 
 def object_fault(pose: np.ndarray, vel: np.ndarray) -> int:
     """Fault reason of an object state (0: valid)."""
-    if not (np.all(np.isfinite(pose)) and np.all(np.isfinite(vel))):
+    if not math.isfinite(float(pose.sum()) + float(vel.sum())):
         return NONFINITE
-    if np.linalg.norm(vel[:3]) >= params.FAULT_OBJECT_SPEED or np.linalg.norm(vel[3:]) >= params.FAULT_OBJECT_SPIN:
+    v, w = vel[:3], vel[3:]
+    if float(v @ v) >= params.FAULT_OBJECT_SPEED ** 2 or float(w @ w) >= params.FAULT_OBJECT_SPIN ** 2:
         return OBJECT_SPEED
     return 0
 
@@ -172,30 +174,25 @@ class WorldGroup:
             return
         # The servo loop works in Bullet's DoF order (what getJointStates, inverse dynamics and the
         # mass matrix use), so nothing is permuted per physics step; commands are permuted once here.
-        # Worlds are stepped one after the other, each through all T steps, so that one world's
-        # Bullet data stays in the CPU cache for the whole control period.
+        # Worlds are stepped one after the other, each through all T steps and then read, so that one
+        # world's Bullet data stays in the CPU cache for the whole control period.
         perm = self.dof_perm
         qc_all, qdc_all = q_cmd[:, :, perm], qd_cmd[:, :, perm]
         kp, kd = self.kp[:, perm], self.kd[:, perm]
         damping, effort = self.damping[perm], self.effort[perm]
         dt = self.scene.physics.dt
-        diag = dt * (kd + damping)
-        done = []
         for w in active:
-            reason = self._servo_world(worlds[w], qc_all[w], qdc_all[w], kp[w], kd[w], damping, effort, diag[w], dt)
+            reason = self._servo_world(worlds[w], qc_all[w], qdc_all[w], kp[w], kd[w], damping, effort, dt)
             if reason:
                 self._fault(w, reason)
             else:
-                done.append(w)
-        active = done
-        self.refresh(active)
+                self.refresh((w,))          # while this world's data is still in the cache
 
-    def _servo_world(self, world: World, q_cmd, qd_cmd, kp, kd, damping, effort, diag, dt: float) -> int:
+    def _servo_world(self, world: World, q_cmd, qd_cmd, kp, kd, damping, effort, dt: float) -> int:
         """Step one world through the T commands (DoF order); the fault reason that stopped it, or 0."""
         body, client, joints = world.robot, world.client, world.dof_joints
         nq = len(joints)
         zero = [0.0] * nq
-        damped = bool(np.any(damping != 0.0))
         try:
             for k in range(q_cmd.shape[0]):
                 states = p.getJointStates(body, joints, physicsClientId=client)
@@ -207,11 +204,7 @@ class WorldGroup:
                     return JOINT_SPEED
                 tau_g, rows = world.dof_dynamics(q.tolist(), zero)
                 mass = np.fromiter(chain.from_iterable(rows), dtype=np.float64, count=nq * nq).reshape(nq, nq)
-                force = kp * (q_cmd[k] - q) + kd * (qd_cmd[k] - qd)
-                if damped:
-                    force -= damping * qd
-                qdd = implicit_acceleration(mass, force, diag)
-                tau = servo_torque(q, qd, q_cmd[k], qd_cmd[k], kp, kd, damping, np.asarray(tau_g), effort, qdd, dt)
+                tau = servo_torque(q, qd, q_cmd[k], qd_cmd[k], kp, kd, damping, np.asarray(tau_g), effort, mass, dt)
                 p.setJointMotorControlArray(body, joints, p.TORQUE_CONTROL, forces=tau.tolist(), physicsClientId=client)
                 p.stepSimulation(physicsClientId=client)
         except p.error:

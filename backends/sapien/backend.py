@@ -10,12 +10,14 @@ state-changing call returns the shards' readouts, so the getters below answer lo
 from __future__ import annotations
 
 import os
+import warnings
 from pathlib import Path
 
 import numpy as np
 
 from bgr.backends.base import Backend, Contacts
-from bgr.backends.sapien.notes import warn_engine_notes
+from bgr.backends.sapien.friction import ROBOT_FRICTION
+from bgr.backends.sapien.notes import SapienFidelityWarning, warn_engine_notes
 from bgr.backends.sapien.pool import ShardPool
 from bgr.backends.sapien.shard import Snapshot
 from bgr.backends.sapien.world import PD_MODES
@@ -54,6 +56,7 @@ class SapienBackend(Backend):
         self.pd_mode = pd_mode
         shards = _shard_count(self.num_threads, self.num_envs)
         self.notes = warn_engine_notes(scene)
+        self._warned_low_friction = False
         self._pool = None            # close() (and __del__) stay safe if the pool fails to start
         self._pool = ShardPool(scene, self.num_envs, shards, _robot_urdf(scene), pd_mode)
         self.num_shards = self._pool.num_shards
@@ -220,6 +223,13 @@ class SapienBackend(Backend):
         friction = self._rows("set_object_friction friction", friction, len(ids), None)
         if np.any(friction < 0):
             raise ValueError("set_object_friction: expected coefficients >= 0")
+        m = max(self.scene.table.friction, ROBOT_FRICTION)
+        if self.scene.robot is not None and np.any(2.0 * friction < m) and not self._warned_low_friction:
+            self._warned_low_friction = True
+            warnings.warn(f"SAPIEN backend: object friction {friction.min():g} is below half of max(table, robot) "
+                          f"friction {m:g}; object contacts keep it, robot-table contacts get twice it instead of "
+                          f"{m:g} (PhysX averages pair frictions, see bgr.backends.sapien.friction)",
+                          SapienFidelityWarning, stacklevel=2)
         self._pool.call("set_object_friction", self._split(ids, friction))
 
     def object_mass(self) -> np.ndarray:

@@ -32,7 +32,8 @@ def engine_notes(scene: SceneSpec) -> list[str]:
     ellipsoids = sorted({o.name for o in scene.objects if o.shape == "ellipsoid"})
     if ellipsoids:
         notes.append(f"objects {ellipsoids}: PhysX has no ellipsoid; they collide as a 218-vertex inscribed convex "
-                     "polytope (exact extents along the axes, surface within ~1.5 %); mass and inertia are exact")
+                     "polytope (exact extents along the axes, surface at most 2.1 % inside, 96 % of the volume); "
+                     "mass and inertia are the ellipsoid's")
     big = sorted({o.name for o in scene.objects if o.shape == "mesh" and len(object_vertices(o)) > MAX_HULL_VERTICES})
     if big:
         notes.append(f"objects {big}: convex hulls with more than {MAX_HULL_VERTICES} vertices are simplified by "

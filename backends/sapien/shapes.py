@@ -22,7 +22,7 @@ def ellipsoid_vertices(semi_axes, rings: int = 10, sectors: int = 24) -> np.ndar
     """Points on an ellipsoid surface whose hull approximates it; poles and the +-x, +-y extremes are vertices.
 
     PhysX has no ellipsoid; its convex hull has 2 + (rings - 1) * sectors vertices (218 by default),
-    so the extents along x, y, z are exact and no surface point is off by more than ~1.5 %.
+    so the extents along x, y, z are exact; its faces lie at most 2.1 % inside the surface (96 % of the volume).
     """
     a, b, c = (float(s) for s in semi_axes)
     lat = np.pi * np.arange(1, rings) / rings                       # polar angle of the interior rings

@@ -40,7 +40,9 @@ ROBOT_COLLISION_ID = 1      # PhysX collision group word g3 shared by the robot'
 # neighbouring fingers cost solver rows all the time (a 27-DoF robot stepped ~2.5x slower).
 # 2 mm exceeds the distance a finger (< 0.5 m/s) or a lifted object covers in one 4 ms step.
 CONTACT_OFFSET = 2.0e-3     # m
-TOUCH_DISTANCE = 5.0e-4     # m: a PhysX contact point (speculative up to the contact offset) touches below this
+# A PhysX contact point (speculative up to the contact offset) is a touch when it carries force or
+# its separation is below this (resting contacts sit at ~1e-8 m).
+TOUCH_DISTANCE = 1.0e-4     # m
 
 
 def pose7(pose: sapien.Pose) -> np.ndarray:
@@ -249,7 +251,8 @@ class SapienWorld:
     def _apply_friction(self) -> None:
         """Object, table and robot materials (static = dynamic) whose pair averages give MuJoCo's pair values."""
         fr = physx_frictions(self.obj_friction, float(self.spec.table.friction))
-        for mat, mu in ((self.obj_material, fr.object), (self.table_material, fr.table), (self.robot_material, fr.robot)):
+        pairs = ((self.obj_material, fr.object), (self.table_material, fr.table), (self.robot_material, fr.robot))
+        for mat, mu in pairs:
             mat.set_static_friction(mu)
             mat.set_dynamic_friction(mu)
 

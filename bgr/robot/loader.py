@@ -41,7 +41,8 @@ ASSET_ENV = "BGR_ASSET_DIR"
 LIMIT_TOL = 1e-9           # rad; home / pre-grasp may sit on a limit
 
 # field -> required?
-_TOP = {"name": True, "description": True, "mount": False, "arm": True, "hand": True, "limits": False}
+_TOP = {"name": True, "description": True, "mount": False, "arm": True, "hand": True, "limits": False,
+        "collision_exclude": False}
 _PART = {"file": True, "parent_link": False, "pos": False, "rpy": False, "quat": False}
 _POSE = {"pos": False, "rpy": False, "quat": False}
 _PALM = {"link": True, "pos": False, "rpy": False, "quat": False}
@@ -323,8 +324,26 @@ def load_robot(path_or_name: str | os.PathLike, asset_dir: str | os.PathLike | N
         synergy_file=synergy_file,
         close=close,
     )
+    exclude = _read_exclude(r, top.get("collision_exclude") or [], model)
     return RobotSpec(name=name, source=file, description=parts, arm=arm, hand=hand, arm_home=arm_home,
-                     base_link=base, flange_link=flange, mount_pos=mount_pos, mount_quat=mount_quat)
+                     base_link=base, flange_link=flange, mount_pos=mount_pos, mount_quat=mount_quat,
+                     collision_exclude=exclude)
+
+
+def _read_exclude(r: _Reader, value: Any, model: UrdfModel) -> tuple[tuple[str, str], ...]:
+    """`collision_exclude`: a list of [link, link] pairs of the composed URDF."""
+    if not isinstance(value, list):
+        raise r.error("collision_exclude", f"expected a list of [link, link] pairs, got {_kind(value)}")
+    pairs = []
+    for i, pair in enumerate(value):
+        field = f"collision_exclude[{i}]"
+        if not isinstance(pair, list) or len(pair) != 2:
+            raise r.error(field, f"expected a pair [link, link], got {pair!r}")
+        a, b = (_link(r, x, f"{field}[{k}]", model) for k, x in enumerate(pair))
+        if a == b:
+            raise r.error(field, f"a link cannot be excluded from itself ({a!r})")
+        pairs.append((a, b))
+    return tuple(pairs)
 
 
 def _read_description(r: _Reader, value: Any) -> tuple[tuple[DescriptionPart, ...], UrdfModel]:

@@ -86,6 +86,9 @@ class RobotSpec:
     flange_link: str                      # link the hand is fixed to
     mount_pos: tuple[float, float, float] = (0.0, 0.0, 0.0)
     mount_quat: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
+    # Link pairs that never collide with each other (besides parent-child pairs), e.g. vendor
+    # meshes whose convex hulls overlap at every posture. Every backend honours the same list.
+    collision_exclude: tuple[tuple[str, str], ...] = ()
     extras: dict = field(default_factory=dict)
 
     @property
