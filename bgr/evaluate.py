@@ -45,11 +45,12 @@ def run_episodes(env: GraspLiftEnv, policy, protocol: EvalProtocol, progress: bo
         td = env.step(policy(td))["next"]
         tracker.update((k + 1) * env.policy_dt, td["object_position"].numpy().astype(np.float64),
                        td["goal_position"].numpy().astype(np.float64), env.episode.z_rest,
-                       td["lifting"].reshape(-1).numpy(), td["physics_fault"].reshape(-1).numpy())
+                       td["lifting"].reshape(-1).numpy(), td["physics_fault"].reshape(-1).numpy(),
+                       td["terminated"].reshape(-1).numpy())
         if progress and (k + 1) % max(1, steps // 10) == 0:
             print(f"  t = {(k + 1) * env.policy_dt:5.1f} s: {int(tracker.succeeded.sum())}/{env.num_envs} held",
                   file=sys.stderr, flush=True)
-        if np.all(tracker.succeeded | tracker.fault):
+        if np.all(tracker.finished):
             break
     return tracker.outcomes(names)
 

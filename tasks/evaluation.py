@@ -46,6 +46,7 @@ class EpisodeTracker:
     attempts: np.ndarray = field(init=False)
     success_attempt: np.ndarray = field(init=False)
     fault: np.ndarray = field(init=False)
+    ended: np.ndarray = field(init=False)
     was_lifting: np.ndarray = field(init=False)
 
     def __post_init__(self) -> None:
@@ -55,18 +56,31 @@ class EpisodeTracker:
         self.attempts = np.zeros(N, dtype=np.int64)
         self.success_attempt = np.zeros(N, dtype=np.int64)
         self.fault = np.zeros(N, dtype=bool)
+        self.ended = np.zeros(N, dtype=bool)
         self.was_lifting = np.zeros(N, dtype=bool)
 
     @property
     def succeeded(self) -> np.ndarray:
         return ~np.isnan(self.success_time)
 
+    @property
+    def finished(self) -> np.ndarray:
+        """Worlds whose outcome is decided: succeeded, faulted, or ended (the object fell off the table)."""
+        return self.succeeded | self.fault | self.ended
+
     def update(self, t: float, object_pos: np.ndarray, goal: np.ndarray, z_rest: np.ndarray,
-               lifting: np.ndarray, fault: np.ndarray) -> None:
-        """Record the state at time t (s since the episode started) for every world."""
-        live = ~self.succeeded & ~self.fault
+               lifting: np.ndarray, fault: np.ndarray, ended: np.ndarray | None = None) -> None:
+        """Record the state at time t (s since the episode started) for every world.
+
+        `ended` marks episodes that terminated without a fault (the object fell): they fail, and
+        nothing that happens in that world afterwards counts.
+        """
+        live = ~self.finished
         self.fault |= fault & live
         live &= ~fault
+        if ended is not None:
+            self.ended |= ended & live
+            live &= ~ended
         self.attempts += (lifting & ~self.was_lifting & live)
         self.was_lifting = lifting.copy()
         inside = ((np.linalg.norm(object_pos - goal, axis=1) < self.protocol.success_radius)

@@ -61,3 +61,14 @@ def test_fault_excludes_the_episode_from_success_figures():
     assert summary["objects_grasped"] == 0.5
     assert np.isclose(summary["per_attempt_success"], 1 / 3)
     assert summary["time_to_hold_s"] == 1.0
+
+
+def test_an_object_that_fell_off_ends_the_episode_as_a_failure_and_later_faults_do_not_count():
+    tracker = EpisodeTracker(1, EvalProtocol(), DT)
+    up = np.array([[0.5, 0.0, 0.2]])
+    no, yes = np.array([False]), np.array([True])
+    tracker.update(DT, np.array([[0.5, 0.0, -0.3]]), GOAL, Z_REST, no, no, ended=yes)
+    for k in range(2, 40):
+        tracker.update(k * DT, up, GOAL, Z_REST, yes, yes if k == 30 else no, ended=no)
+    out = tracker.outcomes(["obj"])[0]
+    assert not out.success and not out.physics_fault

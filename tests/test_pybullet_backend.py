@@ -540,3 +540,74 @@ def test_zero_kp_joint_tracks_the_velocity_command(robot):
     assert qd[0, j] == pytest.approx(0.5, rel=0.02)
     assert q[0, j] - home[j] == pytest.approx(0.5 * 50 * b.dt, rel=0.05)
     b.close()
+
+
+_TOY_URDF = """<?xml version="1.0"?>
+<robot name="toy">
+  <link name="base_link">
+    <inertial><mass value="1.0"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
+    <collision><geometry><box size="0.1 0.1 0.1"/></geometry></collision>
+  </link>
+  <link name="arm_link">
+    <inertial><mass value="0.5"/><inertia ixx="0.001" ixy="0" ixz="0" iyy="0.001" iyz="0" izz="0.001"/></inertial>
+    <collision><geometry><box size="0.05 0.05 0.05"/></geometry></collision>
+  </link>
+  <link name="flange">
+    <inertial><mass value="0.001"/><inertia ixx="1e-8" ixy="0" ixz="0" iyy="1e-8" iyz="0" izz="1e-8"/></inertial>
+  </link>
+  <link name="finger_a">
+    <inertial><mass value="0.05"/><inertia ixx="1e-5" ixy="0" ixz="0" iyy="1e-5" iyz="0" izz="1e-5"/></inertial>
+    <collision><geometry><box size="0.04 0.04 0.04"/></geometry></collision>
+  </link>
+  <link name="finger_b">
+    <inertial><mass value="0.05"/><inertia ixx="1e-5" ixy="0" ixz="0" iyy="1e-5" iyz="0" izz="1e-5"/></inertial>
+    <collision><geometry><box size="0.04 0.04 0.04"/></geometry></collision>
+  </link>
+  <joint name="arm_j" type="revolute"><parent link="base_link"/><child link="arm_link"/>
+    <origin xyz="0 0 0.07"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="50" velocity="2"/></joint>
+  <joint name="flange_j" type="fixed"><parent link="arm_link"/><child link="flange"/></joint>
+  <joint name="hand_a" type="revolute"><parent link="flange"/><child link="finger_a"/>
+    <origin xyz="0.03 0 0"/><axis xyz="0 1 0"/><limit lower="-1" upper="1" effort="5" velocity="2"/></joint>
+  <joint name="hand_b" type="revolute"><parent link="flange"/><child link="finger_b"/>
+    <origin xyz="0.04 0 0"/><axis xyz="0 1 0"/><limit lower="-1" upper="1" effort="5" velocity="2"/></joint>
+</robot>
+"""
+
+
+def _toy_robot(tmp_path, exclude=()):
+    from bgr.robot.spec import DescriptionPart, FrameSpec, HandSpec, JointGroupSpec, RobotSpec
+
+    path = tmp_path / "toy.urdf"
+    path.write_text(_TOY_URDF)
+
+    def group(names, kp, kd, effort):
+        n = len(names)
+        return JointGroupSpec(tuple(names), np.full(n, kp), np.full(n, kd), np.full(n, effort), np.zeros(n),
+                              np.zeros(n), np.full(n, -1.0), np.full(n, 1.0))
+
+    hand = HandSpec(group(("hand_a", "hand_b"), 1.0, 0.05, 5.0), FrameSpec("flange"), ("finger_a", "finger_b"),
+                    np.ones(2), 1.0, 0.2, np.zeros(2))
+    return RobotSpec("toy", path, (DescriptionPart(path),), group(("arm_j",), 50.0, 5.0, 50.0), hand,
+                     np.zeros(1), "base_link", "flange", mount_pos=(0.0, 0.0, 0.5), collision_exclude=tuple(exclude))
+
+
+def test_self_collisions_follow_mujocos_rule_and_the_specs_exclusions(tmp_path):
+    import pybullet as p
+
+    def touching_pairs(spec):
+        b = _backend(SceneSpec(robot=spec, objects=(SPHERE,), physics=ZERO_G), 1)
+        b.reset([0], np.zeros((1, 3)), FAR_POSE[None])
+        b.hold(np.zeros((1, 3)), 1)
+        w = b._group.worlds[0]
+        names = {v: k for k, v in w.layout.links.items()}
+        pts = p.getContactPoints(w.robot, w.robot, physicsClientId=w.client)
+        out = {tuple(sorted((names[c[3]], names[c[4]]))) for c in pts if c[8] < 0}
+        b.close()
+        return out
+
+    # All five boxes overlap their neighbours. MuJoCo skips the weld body {arm_link, flange} against its
+    # children (the fingers), but keeps the world-welded base against arm_link and the two sibling fingers.
+    assert touching_pairs(_toy_robot(tmp_path)) == {("arm_link", "base_link"), ("finger_a", "finger_b")}
+    assert touching_pairs(_toy_robot(tmp_path, [("finger_b", "finger_a")])) == {("arm_link", "base_link")}
+    with pytest.raises(ValueError, match="collision_exclude"):
+        _backend(SceneSpec(robot=_toy_robot(tmp_path, [("finger_a", "nope")]), objects=(SPHERE,)), 1)

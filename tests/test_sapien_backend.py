@@ -720,3 +720,12 @@ def test_a_diverging_joint_faults_its_world_only(robot):
     np.testing.assert_array_equal(b.faults(), [False, True])
     assert "joint speed" in b.fault_reason(1)
     b.close()
+
+
+def test_collision_exclude_pairs_get_a_bit_of_their_own():
+    """Each spec pair shares exactly one new ignore bit; no other pair becomes filtered."""
+    parent, fixed = [None, 0, 1, 2, 1], [True, False, False, False, False]
+    base = ignore_masks(parent, fixed)
+    masks = ignore_masks(parent, fixed, extra_pairs=((0, 3),))
+    filtered = lambda m: {(a, b) for a in range(5) for b in range(a + 1, 5) if m[a] & m[b]}  # noqa: E731
+    assert filtered(masks) == filtered(base) | {(0, 3)}

@@ -4,7 +4,8 @@ Semantics (see backends/base.py and docs/engines.md):
 - joints: default velocity motors disabled; before every physics step tau = pd_torque(q, qd+,
   q_cmd[k], qd_cmd[k], kp, kd, tau_g(q), effort) - d qd+ is applied with TORQUE_CONTROL, tau_g from
   `calculateInverseDynamics` at zero velocity and acceleration (the robot's own gravity torque) and
-  qd+ the end-of-step velocity of MuJoCo's implicit treatment of damping (servo.py);
+  qd+ the end-of-step velocity of the implicit (MuJoCo implicitfast-like) step of the clipped law
+  (servo.py; Bullet integrates torques explicitly, which diverges on light finger links);
 - passive damping and joint limits from the spec; armature is not available (warned at build);
 - friction and restitution: per-body coefficients chosen so Bullet's products give MuJoCo's pair values
   (Bullet's multibody restitution is unreliable and warned about when nonzero);

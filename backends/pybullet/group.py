@@ -198,10 +198,9 @@ class WorldGroup:
                 states = p.getJointStates(body, joints, physicsClientId=client)
                 q = np.array([s[0] for s in states])
                 qd = np.array([s[1] for s in states])
-                if not np.isfinite(q.sum()) or not np.isfinite(qd.sum()):
-                    return NONFINITE
-                if np.abs(qd).max() >= params.FAULT_JOINT_SPEED:
-                    return JOINT_SPEED
+                speed = float(np.abs(qd).max())                   # NaN when any velocity is NaN
+                if not (speed < params.FAULT_JOINT_SPEED and math.isfinite(float(q.sum()))):
+                    return JOINT_SPEED if math.isfinite(speed) and math.isfinite(float(q.sum())) else NONFINITE
                 tau_g, rows = world.dof_dynamics(q.tolist(), zero)
                 mass = np.fromiter(chain.from_iterable(rows), dtype=np.float64, count=nq * nq).reshape(nq, nq)
                 tau = servo_torque(q, qd, q_cmd[k], qd_cmd[k], kp, kd, damping, np.asarray(tau_g), effort, mass, dt)

@@ -17,10 +17,10 @@ import numpy as np
 ROBOT_FRICTION = 1.0
 
 # A world is faulted when a joint or the object moves faster than this, or a state is not finite.
-# Bullet clamps joint speeds at `MAX_JOINT_VELOCITY_CLAMP`; it is raised well above the fault
-# threshold so that a diverging joint is seen rather than silently clamped (MuJoCo has no clamp).
+# Bullet clamps joint speeds (100 rad/s by default); the clamp is raised to MAX_JOINT_VELOCITY_CLAMP,
+# well above the fault threshold, so that a diverging joint is seen rather than hidden (MuJoCo has none).
 FAULT_JOINT_SPEED = 1.0e3        # rad/s (or m/s for prismatic joints)
-FAULT_OBJECT_SPEED = 1.0e2       # m/s
+FAULT_OBJECT_SPEED = 1.0e3       # m/s (an object knocked off the table free-falls: 10 s of fall is 98 m/s)
 FAULT_OBJECT_SPIN = 1.0e3        # rad/s
 MAX_JOINT_VELOCITY_CLAMP = 1.0e4
 

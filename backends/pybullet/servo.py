@@ -27,29 +27,28 @@ from bgr.control.pd import pd_torque
 
 def implicit_acceleration(mass_matrix: np.ndarray, force: np.ndarray, diag: np.ndarray) -> np.ndarray:
     """Solve (M + diag(diag)) qdd = force for one world; M is symmetric positive definite."""
-    n = len(diag)
+    n = mass_matrix.shape[0]
     a = mass_matrix.copy()
-    a.flat[::n + 1] += diag
+    a.flat[::n + 1] += diag                  # diag: (n,) or a scalar
     _, x, info = lapack.dposv(a, force, overwrite_a=1)
     if info != 0:    # not positive definite (should not happen for a valid robot): general solve
-        x = np.linalg.solve(mass_matrix + np.diag(diag), force)
+        x = np.linalg.solve(mass_matrix + np.diag(np.broadcast_to(diag, (n,))), force)
     return x
 
 
 def servo_torque(q, qd, q_cmd, qd_cmd, kp, kd, damping, tau_g, effort, mass_matrix, dt: float) -> np.ndarray:
     """Joint torque (n,) to apply for one step of one world: Eq. 5 and passive damping at the implicit velocity."""
+    static = kp * (q_cmd - q) + kd * qd_cmd + tau_g      # the velocity-independent part of Eq. 5
+    qdd = implicit_acceleration(mass_matrix, static - kd * qd - tau_g - damping * qd, dt * (kd + damping))
+    qd_next = qd + dt * qdd
+    wanted = static - kd * qd_next
+    if np.all(np.abs(wanted) <= effort):                 # the common case: no joint at its limit
+        return pd_torque(q, qd_next, q_cmd, qd_cmd, kp, kd, tau_g, effort) - damping * qd_next
     n = len(q)
     effort = np.broadcast_to(np.asarray(effort, dtype=float), (n,))
-    damping = np.broadcast_to(np.asarray(damping, dtype=float), (n,))
-    static = kp * (q_cmd - q) + kd * qd_cmd + tau_g      # the velocity-independent part of Eq. 5
     fixed = np.zeros(n, dtype=bool)
     tau_fixed = np.zeros(n)
-    for _ in range(n + 1):
-        free_kd = np.where(fixed, 0.0, kd)
-        actuator = np.where(fixed, tau_fixed, static - kd * qd)
-        qdd = implicit_acceleration(mass_matrix, actuator - tau_g - damping * qd, dt * (free_kd + damping))
-        qd_next = qd + dt * qdd
-        wanted = static - kd * qd_next
+    for _ in range(n):
         ratio = np.where(fixed, 0.0, np.abs(wanted) / np.maximum(effort, 1e-300))
         worst = ratio.max()
         if worst <= 1.0:
@@ -59,5 +58,10 @@ def servo_torque(q, qd, q_cmd, qd_cmd, kp, kd, damping, tau_g, effort, mass_matr
         over = ratio >= max(1.0, 0.5 * worst)
         fixed |= over
         tau_fixed = np.where(over, np.clip(wanted, -effort, effort), tau_fixed)
+        actuator = np.where(fixed, tau_fixed, static - kd * qd)
+        free_kd = np.where(fixed, 0.0, kd)
+        qdd = implicit_acceleration(mass_matrix, actuator - tau_g - damping * qd, dt * (free_kd + damping))
+        qd_next = qd + dt * qdd
+        wanted = static - kd * qd_next
     tau = np.where(fixed, tau_fixed, pd_torque(q, qd_next, q_cmd, qd_cmd, kp, kd, tau_g, effort))
     return tau - damping * qd_next

@@ -144,7 +144,9 @@ class World:
 
     def _build_robot(self, urdf: str) -> None:
         robot, c = self.scene.robot, self.client
-        flags = p.URDF_USE_INERTIA_FROM_FILE | p.URDF_USE_SELF_COLLISION
+        # Self-collision on for every pair, parent/child included (Bullet skips those by default); the
+        # pairs MuJoCo skips are then switched off one by one below.
+        flags = p.URDF_USE_INERTIA_FROM_FILE | p.URDF_USE_SELF_COLLISION | p.URDF_USE_SELF_COLLISION_INCLUDE_PARENT
         mount = np.asarray(robot.mount_quat, dtype=float)
         if not np.isfinite(mount).all() or np.linalg.norm(mount) < 1e-9:
             raise ValueError(f"robot {robot.name!r}: mount_quat must be a finite, non-zero quaternion")
@@ -155,10 +157,17 @@ class World:
             raise RuntimeError(f"robot {robot.name!r}: PyBullet could not load the composed URDF {urdf}")
         self.robot = body
         layout, parents, fixed = robot_layout(body, c, self.scene)
-        # MuJoCo's self-collision rule (weld bodies and their parents), applied pair by pair.
+        # MuJoCo's self-collision rule (weld bodies and their parents) plus the spec's exclusions, pair by pair.
         with_geometry = [l for l in sorted(layout.links.values())
                          if p.getCollisionShapeData(body, l, physicsClientId=c)]
-        for a, b in excluded_pairs(parents, fixed, with_geometry):
+        pairs = set(excluded_pairs(parents, fixed, with_geometry))
+        for a, b in robot.collision_exclude:        # the spec's own exclusions, as MuJoCo's <exclude>
+            missing = [n for n in (a, b) if n not in layout.links]
+            if missing:
+                raise ValueError(f"robot {robot.name!r}: collision_exclude names links {missing} that are not in "
+                                 f"the composed URDF")
+            pairs.add(tuple(sorted((layout.links[a], layout.links[b]))))
+        for a, b in sorted(pairs):
             p.setCollisionFilterPair(body, body, a, b, 0, physicsClientId=c)
         p.changeDynamics(body, -1, linearDamping=0.0, angularDamping=0.0, physicsClientId=c)
         for link in layout.links.values():

@@ -14,6 +14,7 @@ import warnings
 
 import numpy as np
 
+from bgr.backends.sapien.shard import WorldShard
 from bgr.scene import SceneSpec
 
 
@@ -21,7 +22,6 @@ def _serve(conn, scene: SceneSpec, env_ids: np.ndarray, robot_urdf: str | None, 
     """Worker loop: build a shard, then answer (method, args) messages until None arrives."""
     warnings.simplefilter("ignore")   # the parent has already warned about engine differences
     try:
-        from bgr.backends.sapien.shard import WorldShard
         shard = WorldShard(scene, env_ids, robot_urdf, pd_mode)
     except Exception:
         conn.send(("err", traceback.format_exc()))
@@ -46,8 +46,6 @@ class ShardPool:
 
     def __init__(self, scene: SceneSpec, num_envs: int, num_shards: int, robot_urdf: str | None,
                  pd_mode: str = "drive"):
-        from bgr.backends.sapien.shard import WorldShard
-
         num_shards = max(1, min(int(num_shards), int(num_envs)))
         blocks = np.array_split(np.arange(num_envs), num_shards)
         self.starts = np.array([b[0] for b in blocks], dtype=np.int64)

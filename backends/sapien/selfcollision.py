@@ -71,9 +71,13 @@ def ignore_cliques(parent: list[int | None], fixed: list[bool], fixed_base: bool
     return cliques
 
 
-def ignore_masks(parent: list[int | None], fixed: list[bool], fixed_base: bool = True) -> list[int]:
-    """PhysX collision-group word g2 of every link (bit k set where the link is in clique k)."""
-    cliques = ignore_cliques(parent, fixed, fixed_base)
+def ignore_masks(parent: list[int | None], fixed: list[bool], fixed_base: bool = True,
+                 extra_pairs: tuple[tuple[int, int], ...] = ()) -> list[int]:
+    """PhysX collision-group word g2 of every link (bit k set where the link is in clique k).
+
+    `extra_pairs` (link indices, the robot spec's `collision_exclude`) each get a clique of their own.
+    """
+    cliques = ignore_cliques(parent, fixed, fixed_base) + [set(pair) for pair in extra_pairs]
     if len(cliques) > IGNORE_BITS:
         raise ValueError(f"robot self-collision filter: needs {len(cliques)} ignore groups, PhysX has {IGNORE_BITS}")
     masks = [0] * len(parent)

@@ -149,8 +149,11 @@ class SapienWorld:
         builder = loader.load_file_as_articulation_builder(urdf)
         builder.set_initial_pose(sapien_pose(np.concatenate([robot.mount_pos, robot.mount_quat])))
         links = builder.link_builders
+        index = {b.name: b.index for b in links}
+        extra = tuple((index[a], index[b]) for a, b in robot.collision_exclude)
         masks = ignore_masks([None if b.parent is None else b.parent.index for b in links],
-                             [b.parent is None or b.joint_record.joint_type == "fixed" for b in links])
+                             [b.parent is None or b.joint_record.joint_type == "fixed" for b in links],
+                             extra_pairs=extra)
         for b, mask in zip(links, masks):
             b.collision_groups = [1, 1, mask, ROBOT_COLLISION_ID]
         art = builder.build(fix_root_link=True)
