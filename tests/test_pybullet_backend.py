@@ -289,7 +289,7 @@ def test_fault_freezes_only_its_world_until_reset():
     b.reset(np.arange(3), _none(3), start)
     b.hold(_none(3), 10)
     before = b.object_state()
-    b.apply_object_velocity([1], [[500.0, 0.0, 0.0, 0.0, 0.0, 0.0]])      # 500 m/s: beyond the fault threshold
+    b.apply_object_velocity([1], [[5000.0, 0.0, 0.0, 0.0, 0.0, 0.0]])     # 5 km/s: beyond the fault threshold
     assert b.faults().tolist() == [False, True, False]
     assert "object faster" in b.fault_reason(1) and b.fault_reason(0) == ""
     b.hold(_none(3), 20)
