@@ -18,7 +18,10 @@ from bgr.robot.spec import RobotSpec
 from bgr.tasks.evaluation import EpisodeTracker, EvalProtocol, format_table, protocol_dict, summarize
 from bgr.tasks.grasp_lift import GraspLiftConfig, Randomization
 
-SCRIPTED_LIFT_DELAY_S = 2.5   # the scripted baseline lifts this long after engaging
+# The scripted baseline lifts this long after engaging: the closing command reaches the closed
+# posture ~0.7 s after engaging (Eq. 4, 2.5 rad/s), the servos then saturate; 1.0-2.5 s gave the
+# same success, longer only delays the hold.
+SCRIPTED_LIFT_DELAY_S = 1.5
 
 
 def evaluation_config(protocol: EvalProtocol) -> GraspLiftConfig:

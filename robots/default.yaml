@@ -37,13 +37,19 @@ hand:
   damping: 0.0
   v_max: 2.5                 # rad/s (Eq. 4)
   slow_down_distance: 0.2    # rad (d in Eq. 4)
-  # Splayed and open: thumb swung out of the palm face (opposing the fingers), outer fingers
+  # Splayed and open, clear of a top-down approach. HX5 thumb: joint1 turns the thumb about the
+  # palm normal (it sets the direction the thumb curls, 0 = toward the fingers, + = across the palm
+  # toward the little finger), joint2 swings it from lying beside the palm (0) down through the palm
+  # normal (-pi/2), joints 3-4 curl it. Here the thumb lies almost flat, splayed out sideways
+  # (joint2 -0.2: its tip 13 cm out from the palm centre and its underside 2 cm below the palm face
+  # at the base, 4 cm at the tip, clear of the object under the palm), turned 0.3 rad so that when
+  # it swings down it curls toward the middle finger; outer fingers
   # abducted away from the middle, all fingers slightly curved.
   pregrasp:
     finger_r_joint1: 0.3
-    finger_r_joint2: -1.2
-    finger_r_joint3: 0.2
-    finger_r_joint4: 0.2
+    finger_r_joint2: -0.2
+    finger_r_joint3: 0.1
+    finger_r_joint4: 0.1
     finger_r_joint5: -0.3
     finger_r_joint6: 0.15
     finger_r_joint7: 0.15
@@ -60,8 +66,14 @@ hand:
     finger_r_joint18: 0.15
     finger_r_joint19: 0.15
     finger_r_joint20: 0.1
-  # Closed posture of the scripted-closure baseline (fingers flexed, thumb across the palm).
-  close: [0.3, -1.2, 1.1, 1.1, 0.0, 1.3, 1.2, 1.0, 0.0, 1.3, 1.2, 1.0, 0.0, 1.3, 1.2, 1.0, 0.0, 1.3, 1.2, 1.0]
+  # Closed posture of the scripted-closure baseline, one for every object: the thumb swings down
+  # through the palm normal (joint2 -pi/2) on the wrist side of the object and curls moderately
+  # toward the middle finger (0.6, 0.4: more curl makes it land on top of low objects); the
+  # fingers close together into a fist (1.6, 1.3, 1.0). Empty, the fingertips end 2.7 cm below the
+  # palm face and the thumb tip 9 cm below, so thumb and fingers pass without jamming; on an object
+  # each joint stops at contact and its servo saturates (effort 2 N m = kp x 0.67 rad of lag).
+  # Tuned with GraspLiftConfig.reach_offset (MuJoCo, default objects).
+  close: [0.3, -1.57, 0.6, 0.4, 0.0, 1.6, 1.3, 1.0, 0.0, 1.6, 1.3, 1.0, 0.0, 1.6, 1.3, 1.0, 0.0, 1.6, 1.3, 1.0]
   # Centre of the palm box's face; z = palm normal (hand +x, the side the fingers close toward),
   # x = toward the fingers (hand +z).
   palm:

@@ -36,13 +36,15 @@ hand:
   damping: 0.0               # overrides the HX5 URDF's <dynamics damping="0.05">
   v_max: 2.5                 # rad/s (Eq. 4)
   slow_down_distance: 0.2    # rad (d in Eq. 4)
-  # Splayed and open: thumb swung out of the palm face (opposing the fingers), outer fingers
+  # Splayed and open, clear of a top-down approach (the default robot's posture; see default.yaml
+  # for the HX5 thumb joints): thumb almost flat beside the palm, splayed out sideways and turned
+  # 0.3 rad so that it curls toward the middle finger when it swings down; outer fingers
   # abducted away from the middle, all fingers slightly curved.
   pregrasp:
     finger_r_joint1: 0.3
-    finger_r_joint2: -1.2
-    finger_r_joint3: 0.2
-    finger_r_joint4: 0.2
+    finger_r_joint2: -0.2
+    finger_r_joint3: 0.1
+    finger_r_joint4: 0.1
     finger_r_joint5: -0.3
     finger_r_joint6: 0.15
     finger_r_joint7: 0.15
@@ -59,6 +61,9 @@ hand:
     finger_r_joint18: 0.15
     finger_r_joint19: 0.15
     finger_r_joint20: 0.1
+  # Closed posture of the scripted-closure baseline (default.yaml's): thumb swung down through the
+  # palm normal, curled moderately toward the middle finger; fingers closed into a fist.
+  close: [0.3, -1.57, 0.6, 0.4, 0.0, 1.6, 1.3, 1.0, 0.0, 1.6, 1.3, 1.0, 0.0, 1.6, 1.3, 1.0, 0.0, 1.6, 1.3, 1.0]
   # Centre of the base unit's palm face (mesh surface at x = 0.018 m); z = palm normal (hand +x,
   # the side the fingers close toward), x = toward the fingers (hand +z).
   palm:

@@ -43,9 +43,13 @@ class GraspLiftConfig:
     spawn_x: tuple[float, float] = (0.45, 0.60)   # object spawn box on the table, world metres
     spawn_y: tuple[float, float] = (-0.12, 0.12)
     # Palm target relative to the estimated top centre of the object, in the palm frame (x toward
-    # the fingers, z the palm normal): back along the fingers so the object lies under the finger
-    # bases, and up off the object's top.
-    reach_offset: tuple[float, float, float] = (-0.04, 0.0, -0.02)
+    # the fingers, y away from the thumb, z the palm normal, pointing down): 6 cm back along the
+    # fingers, so the object lies under the finger bases (HX5 flexion joints 6-9 cm ahead of the
+    # palm centre) between the fingers and the down-swung thumb; 2.5 cm toward the little finger,
+    # so the object sits on the thumb side, under the index and middle fingers that the thumb
+    # opposes; palm face at the object's top. Tuned for the scripted closure (robots/default.yaml):
+    # the palm 2 cm higher lost ~20 points of objects grasped.
+    reach_offset: tuple[float, float, float] = (-0.06, 0.025, 0.0)
     # Palm orientation (wxyz) while reaching and lifting; None: the palm orientation at the robot's
     # home configuration (robot YAMLs put the palm facing down there).
     palm_quat: tuple[float, float, float, float] | None = None
