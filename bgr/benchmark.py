@@ -23,9 +23,14 @@ from bgr.scene import SceneSpec
 STEPS_PER_CALL = 21
 
 
-def _timed(fn, seconds: float) -> tuple[int, float]:
-    """Call fn() until `seconds` have passed (after one warm-up call); return (calls, elapsed)."""
-    fn()
+def _timed(fn, seconds: float, warmup: float = 0.25) -> tuple[int, float]:
+    """Call fn() until `seconds` have passed, after `warmup` seconds of untimed calls; return (calls, elapsed).
+
+    The warm-up lets an idle virtual CPU (and the engine's worker threads) come up to speed.
+    """
+    t0 = time.perf_counter()
+    while time.perf_counter() - t0 < warmup:
+        fn()
     calls, t0 = 0, time.perf_counter()
     while True:
         fn()
@@ -35,25 +40,53 @@ def _timed(fn, seconds: float) -> tuple[int, float]:
             return calls, elapsed
 
 
-def backend_step_rate(backend_name: str, scene: SceneSpec, num_envs: int, threads: int, seconds: float) -> float:
-    """Physics steps/s summed over worlds: every world holds its home posture over a resting object."""
-    with make_backend(backend_name, scene, num_envs, num_threads=threads) as be:
-        ids = np.arange(num_envs)
-        pose = np.tile([0.5, 0.0, 0.1, 1.0, 0.0, 0.0, 0.0], (num_envs, 1))
-        be.reset(ids, np.tile(scene.robot.home, (num_envs, 1)), pose)
+class _HeldBackend:
+    """A backend whose worlds hold the home posture over a resting object, stepped 21 steps a call."""
+
+    def __init__(self, backend_name: str, scene: SceneSpec, num_envs: int, threads: int):
+        self.backend = make_backend(backend_name, scene, num_envs, num_threads=threads)
         home = np.tile(scene.robot.home, (num_envs, 1))
-        q_seq = np.repeat(home[:, None], STEPS_PER_CALL, axis=1)
-        qd_seq = np.zeros_like(q_seq)
-        calls, elapsed = _timed(lambda: be.step(q_seq, qd_seq), seconds)
-        return calls * STEPS_PER_CALL * num_envs / elapsed
+        pose = np.tile([0.5, 0.0, 0.1, 1.0, 0.0, 0.0, 0.0], (num_envs, 1))
+        self.backend.reset(np.arange(num_envs), home, pose)
+        self.q_seq = np.repeat(home[:, None], STEPS_PER_CALL, axis=1)
+        self.qd_seq = np.zeros_like(self.q_seq)
+        self.steps_per_call = STEPS_PER_CALL * num_envs
+
+    def rate(self, seconds: float) -> float:
+        """Physics steps/s summed over worlds."""
+        calls, elapsed = _timed(lambda: self.backend.step(self.q_seq, self.qd_seq), seconds)
+        return calls * self.steps_per_call / elapsed
 
 
-def raw_step_rate(backend_name: str, scene: SceneSpec, seconds: float) -> float:
-    """The engine's own loop on one world of the same scene (see Backend.raw_step_rate)."""
-    with make_backend(backend_name, scene, 1, num_threads=1) as be:
-        nstep = max(200, int(2000 * seconds))
-        be.raw_step_rate(min(nstep, 500))            # warm-up
-        return be.raw_step_rate(nstep)
+def physics_rates(backend_name: str, scene: SceneSpec, num_envs: int, seconds: float, rounds: int) -> dict:
+    """Raw loop, backend on 1 and on 2 threads, measured in interleaved rounds; medians per figure.
+
+    Interleaving keeps slow drifts of a shared machine (other tenants, frequency changes) out of the
+    ratios; each ratio is the median of its per-round ratios.
+    """
+    raw_world = make_backend(backend_name, scene, 1, num_threads=1)
+    one = _HeldBackend(backend_name, scene, num_envs, 1)
+    two = _HeldBackend(backend_name, scene, num_envs, 2)
+    nstep = max(200, int(2000 * seconds))
+    raw_world.raw_step_rate(200)          # warm-up
+    samples = {"raw": [], "one": [], "two": []}
+    try:
+        for _ in range(rounds):
+            samples["raw"].append(raw_world.raw_step_rate(nstep))
+            samples["one"].append(one.rate(seconds))
+            samples["two"].append(two.rate(seconds))
+    finally:
+        for b in (raw_world, one.backend, two.backend):
+            b.close()
+    r = {k: np.asarray(v) for k, v in samples.items()}
+    return {
+        "raw_steps_per_s": float(np.median(r["raw"])),
+        "backend_steps_per_s": float(np.median(r["one"])),
+        "backend_two_core_steps_per_s": float(np.median(r["two"])),
+        "ratio_vs_raw": float(np.median(r["one"] / r["raw"])),
+        "two_core_speedup": float(np.median(r["two"] / r["one"])),
+        "rounds": {k: v.tolist() for k, v in r.items()},
+    }
 
 
 def env_policy_step_rate(backend_name: str, robot, num_envs: int, seconds: float) -> float:
@@ -76,23 +109,17 @@ def env_policy_step_rate(backend_name: str, robot, num_envs: int, seconds: float
         env.close()
 
 
-def run_bench(backend_name: str, robot="default", num_envs: int = 32, seconds: float = 3.0,
+def run_bench(backend_name: str, robot="default", num_envs: int = 32, seconds: float = 1.0, rounds: int = 5,
               asset_dir=None) -> dict:
     spec = load_robot(robot, asset_dir=asset_dir)
     scene = SceneSpec(robot=spec, objects=default_objects()[:1])
-    raw = raw_step_rate(backend_name, scene, seconds)
-    one = backend_step_rate(backend_name, scene, num_envs, 1, seconds)
-    two = backend_step_rate(backend_name, scene, num_envs, 2, seconds)
-    env_rate = env_policy_step_rate(backend_name, spec, num_envs, seconds)
+    physics = physics_rates(backend_name, scene, num_envs, seconds, rounds)
+    env_rate = env_policy_step_rate(backend_name, spec, num_envs, seconds * rounds)
     return {
         "backend": backend_name,
         "robot": spec.name,
         "num_envs": num_envs,
-        "raw_steps_per_s": raw,
-        "backend_steps_per_s": one,
-        "backend_two_core_steps_per_s": two,
-        "ratio_vs_raw": one / raw,
-        "two_core_speedup": two / one,
+        **physics,
         "env_policy_steps_per_s": env_rate,
         "physics_steps_per_policy_step": STEPS_PER_CALL,
         "machine": {"cpus": os.cpu_count(), "processor": platform.processor() or platform.machine(),
@@ -102,7 +129,8 @@ def run_bench(backend_name: str, robot="default", num_envs: int = 32, seconds: f
 
 def format_bench(r: dict) -> str:
     return "\n".join([
-        f"bench: {r['backend']} / {r['robot']}, {r['num_envs']} worlds, {r['machine']['cpus']} CPUs",
+        f"bench: {r['backend']} / {r['robot']}, {r['num_envs']} worlds, {r['machine']['cpus']} CPUs, "
+        f"medians of {len(r['rounds']['raw'])} interleaved rounds",
         f"  raw engine loop (1 world, 1 thread)   {r['raw_steps_per_s']:>10.0f} physics steps/s",
         f"  backend, 1 thread                     {r['backend_steps_per_s']:>10.0f} physics steps/s"
         f"   ({r['ratio_vs_raw']:.2f}x raw)",
@@ -113,7 +141,7 @@ def format_bench(r: dict) -> str:
 
 
 def run_bench_cli(args) -> int:
-    result = run_bench(args.backend, args.robot, args.num_envs, args.seconds, args.asset_dir)
+    result = run_bench(args.backend, args.robot, args.num_envs, args.seconds, args.rounds, args.asset_dir)
     print(format_bench(result))
     if args.out is not None:
         print(f"wrote {atomic_write_json(Path(args.out) / 'bench.json', result)}")

@@ -112,7 +112,8 @@ def build_parser() -> argparse.ArgumentParser:
     _backend_arg(bench)
     _robot_args(bench)
     bench.add_argument("--num-envs", type=int, default=32)
-    bench.add_argument("--seconds", type=float, default=3.0, help="approximate time per measurement")
+    bench.add_argument("--seconds", type=float, default=1.0, help="time per measurement and round")
+    bench.add_argument("--rounds", type=int, default=5, help="interleaved rounds; medians are reported")
     bench.add_argument("--out", type=Path, default=None, help="write DIR/bench.json")
     bench.set_defaults(func=cmd_bench)
     return parser
