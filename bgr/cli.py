@@ -66,6 +66,12 @@ def cmd_compare(args: argparse.Namespace) -> int:
     return run_compare_cli(args)
 
 
+def cmd_render(args: argparse.Namespace) -> int:
+    from bgr.snapshot import run_render_cli
+
+    return run_render_cli(args)
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     _check_backend(args.backend)
     from bgr.benchmark import run_bench_cli
@@ -107,6 +113,13 @@ def build_parser() -> argparse.ArgumentParser:
     cmp_.add_argument("--threads", type=int, default=0)
     cmp_.add_argument("--out", type=Path, default=None, help="write DIR/compare.json and DIR/compare.md")
     cmp_.set_defaults(func=cmd_compare)
+
+    render = sub.add_parser("render", help="picture of one scripted grasp on MuJoCo (offscreen, EGL)")
+    _robot_args(render)
+    render.add_argument("--object", type=int, default=0, help="index into the default object set")
+    render.add_argument("--seed", type=int, default=0)
+    render.add_argument("--out", type=Path, default=Path("grasp.png"), help="PNG file to write")
+    render.set_defaults(func=cmd_render)
 
     bench = sub.add_parser("bench", help="physics and environment throughput against the raw engine loop")
     _backend_arg(bench)

@@ -30,7 +30,8 @@ def evaluation_config(protocol: EvalProtocol) -> GraspLiftConfig:
     return replace(GraspLiftConfig(), episode_s=protocol.window_s, randomization=r)
 
 
-def _scripted(env: GraspLiftEnv) -> ScriptedClosure:
+def scripted_policy(env: GraspLiftEnv) -> ScriptedClosure:
+    """The scripted-closure baseline for the robot of `env` (needs `hand.close` in its YAML)."""
     hand = env.robot.hand
     if hand.close is None:
         raise ValueError(f"{env.robot.source}: field 'hand.close' (the scripted closure posture) is required "
@@ -74,7 +75,7 @@ def evaluate(backend: str, robot: str | RobotSpec = "default", policy: str = "sc
                        lift_delay=SCRIPTED_LIFT_DELAY_S, seed=seed, num_threads=threads,
                        object_sequence=np.arange(episodes) % len(objects))
     env.set_seed(seed)
-    pol = _scripted(env)
+    pol = scripted_policy(env)
     outcomes: list = []
     t0 = time.perf_counter()
     try:

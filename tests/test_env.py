@@ -1,6 +1,5 @@
 """GraspLiftEnv on MuJoCo: TorchRL spec conformance, reproducibility, partial resets, rewards."""
 
-import numpy as np
 import pytest
 import torch
 from torchrl.envs.utils import check_env_specs

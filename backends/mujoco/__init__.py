@@ -1,4 +1,4 @@
-"""MuJoCo backend: batched CPU worlds on mujoco.batch.Batch (see backend.py, scene.py)."""
+"""MuJoCo backend: batched CPU worlds on mujoco.batch.Batch (see backend.py, scene.py, render.py)."""
 
 from bgr.backends.mujoco.backend import MujocoBackend
 

@@ -8,7 +8,7 @@ steps; rewards and the teacher, critic and student observations are read back.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 import torch

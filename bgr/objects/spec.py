@@ -6,7 +6,6 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Literal
 
-import numpy as np
 
 Shape = Literal["box", "cylinder", "sphere", "capsule", "ellipsoid", "mesh"]
 
