@@ -25,9 +25,9 @@ from bgr.backends import make_backend  # noqa: E402
 from bgr.backends.pybullet import PybulletBackend  # noqa: E402
 from bgr.backends.pybullet.params import ROBOT_FRICTION, bullet_frictions, bullet_restitution  # noqa: E402
 from bgr.backends.pybullet.selfcollision import WORLD, excluded_pairs, weld_ids  # noqa: E402
-from bgr.backends.pybullet.servo import servo_torque  # noqa: E402
+from bgr.backends.pybullet.servo import force_bound, implicit_step, servo_command  # noqa: E402
 from bgr.backends.pybullet.shapes import ellipsoid_vertices  # noqa: E402
-from bgr.control.pd import pd_torque  # noqa: E402
+from bgr.geometry import quat_apply  # noqa: E402
 from bgr.objects.spec import ObjectSpec  # noqa: E402
 from bgr.scene import PhysicsSpec, SceneSpec, TableSpec  # noqa: E402
 
@@ -93,20 +93,23 @@ def test_excluded_pairs_follow_mujocos_weld_rule():
     assert pairs == expected
 
 
-def test_implicit_servo_step_is_backward_euler_in_velocity():
-    # One DoF of inertia I: the end-of-step velocity solves I (v+ - v) = dt (kp e + kd (vc - v+) - d v+).
+def test_implicit_step_is_backward_euler_in_velocity_with_the_armature():
+    # One DoF of link inertia I and armature A: MuJoCo's end-of-step velocity solves
+    # (I + A) (v+ - v) = dt (kp e + kd (vc - v+) - d v+ - c), c the Coriolis force.
     rng = np.random.default_rng(1)
     for _ in range(50):
-        inertia, kp, kd, d, dt = rng.uniform(1e-6, 1e-1), rng.uniform(0, 100), rng.uniform(0, 10), \
-            rng.uniform(0, 1), 0.004
-        q, qd, qc, qdc, g = rng.normal(size=5)
-        tau = servo_torque(*(np.array([x]) for x in (q, qd, qc, qdc)), kp, kd, d, np.array([g]), np.inf,
-                           np.array([[inertia]]), dt)[0]
-        v_next = (inertia * qd + dt * (kp * (qc - q) + kd * qdc)) / (inertia + dt * (kd + d))
-        # Eq. 5 (unclipped here) at that velocity, minus passive damping ...
-        assert tau == pytest.approx(pd_torque(q, v_next, qc, qdc, kp, kd, g, np.inf) - d * v_next, rel=1e-9, abs=1e-9)
-        # ... and Bullet, integrating tau against gravity (-g here), reaches exactly v+.
-        assert qd + dt * (tau - g) / inertia == pytest.approx(v_next, rel=1e-9, abs=1e-9)
+        inertia, arm, kp, kd, d, dt = rng.uniform(1e-6, 1e-1), rng.uniform(0, 1e-2), rng.uniform(0, 100), \
+            rng.uniform(0, 10), rng.uniform(0, 1), 0.004
+        q, qd, qc, qdc, g, c = rng.normal(size=6)
+        cmd = servo_command(*(np.array([x]) for x in (q, qd, qc, qdc)), kp, kd, d, arm, np.array([g]), np.array([c]),
+                            np.inf, np.array([[inertia]]), dt)
+        v_next = ((inertia + arm) * qd + dt * (kp * (qc - q) + kd * qdc - c)) / (inertia + arm + dt * (kd + d))
+        assert cmd.velocity[0] == pytest.approx(v_next, rel=1e-9, abs=1e-9)
+        assert cmd.torque[0] == g                                       # gravity compensation, applied as a torque
+        # The bound is the larger of the actuator force at v+ and with the joint held still (both net of tau_g).
+        moving = kp * (qc - q) + kd * (qdc - v_next) - d * v_next
+        held = kp * (qc - q) + kd * qdc
+        assert cmd.max_force[0] == pytest.approx(max(abs(moving), abs(held)), rel=1e-9, abs=1e-12)
 
 
 def test_saturated_joint_passes_on_its_clipped_force_not_its_gain():
@@ -115,38 +118,41 @@ def test_saturated_joint_passes_on_its_clipped_force_not_its_gain():
     q, qd = np.array([0.0, 0.1]), np.array([0.2, -0.3])
     q_cmd, qd_cmd = np.array([0.3, 0.1]), np.zeros(2)
     kp, kd, effort, dt = np.array([1e9, 3.0]), np.array([0.16, 0.16]), np.array([2.0, 2.0]), 0.004
-    tau_g = np.array([0.05, -0.02])
-    tau = servo_torque(q, qd, q_cmd, qd_cmd, kp, kd, 0.0, tau_g, effort, mass, dt)
-    assert tau[0] == pytest.approx(2.0)                               # at the effort limit
+    tau_g, bias = np.array([0.05, -0.02]), np.array([0.01, 0.003])
+    v, act = implicit_step(q, qd, q_cmd, qd_cmd, kp, kd, 0.0, tau_g, bias, effort, mass, dt)
+    assert act[0] == pytest.approx(2.0)                               # at the effort limit
     # Joint 0 contributes its clipped force, joint 1 its PD with implicit damping (MuJoCo: a clamped
-    # actuator has no velocity derivative): (M + dt diag(0, kd1)) qdd = f - tau_g.
+    # actuator has no velocity derivative): (M + dt diag(0, kd1)) qdd = act - tau_g - bias.
     f1 = kp[1] * (q_cmd[1] - q[1]) + kd[1] * (qd_cmd[1] - qd[1]) + tau_g[1]
-    qdd = np.linalg.solve(mass + dt * np.diag([0.0, kd[1]]), np.array([2.0, f1]) - tau_g)
-    v1 = qd[1] + dt * qdd[1]
-    assert tau[1] == pytest.approx(kp[1] * (q_cmd[1] - q[1]) - kd[1] * v1 + tau_g[1], rel=1e-9)
-    assert abs(tau[1]) < effort[1]
+    qdd = np.linalg.solve(mass + dt * np.diag([0.0, kd[1]]), np.array([2.0, f1]) - tau_g - bias)
+    np.testing.assert_allclose(v, qd + dt * qdd, rtol=1e-9)
+    assert act[1] == pytest.approx(kp[1] * (q_cmd[1] - q[1]) - kd[1] * v[1] + tau_g[1], rel=1e-9)
+    assert abs(act[1]) < effort[1]
+    # A held joint 0 pushes with its effort (net of gravity compensation) whatever its gain.
+    bound = force_bound(q, v, act, q_cmd, qd_cmd, kp, kd, 0.0, tau_g, effort)
+    assert bound[0] == pytest.approx(2.0 - tau_g[0])
 
 
-def test_light_joint_with_a_large_error_moves_at_the_implicit_velocity_not_a_full_effort_kick():
-    # I = 6.5e-6 kg m^2, kp = 3, kd = 0.16, effort 2 N m, error 1 rad: explicitly 3 N m > effort, but at the
-    # implicit velocity v+ = dt kp e / (I + dt kd) the PD torque is well inside the limit.
-    inertia, kp, kd, effort, dt = 6.5e-6, 3.0, 0.16, 2.0, 0.004
-    tau = servo_torque(np.zeros(1), np.zeros(1), np.ones(1), np.zeros(1), kp, kd, 0.0, np.zeros(1), effort,
-                       np.array([[inertia]]), dt)[0]
-    v_next = dt * kp / (inertia + dt * kd)
-    assert tau == pytest.approx(kp - kd * v_next, rel=1e-9) and abs(tau) < effort
-    assert dt * tau / inertia == pytest.approx(v_next, rel=1e-9)        # ~18.6 rad/s, not 2 dt / I = 1231 rad/s
+def test_armature_goes_on_the_diagonal_of_the_joint_space_inertia():
+    rng = np.random.default_rng(3)
+    a = rng.normal(size=(4, 4))
+    mass = a @ a.T * 1e-4 + np.eye(4) * 1e-5
+    arm = np.array([0.1, 0.0, 2e-3, 2e-3])
+    q, qd, qc, qdc = (rng.normal(size=4) for _ in range(4))
+    kp, kd, d, tg, c = np.full(4, 3.0), np.full(4, 0.16), np.full(4, 0.01), rng.normal(size=4) * 0.01, np.zeros(4)
+    cmd = servo_command(q, qd, qc, qdc, kp, kd, d, arm, tg, c, np.inf, mass, 0.004)
+    v, _ = implicit_step(q, qd, qc, qdc, kp, kd, d, tg, c, np.inf, mass + np.diag(arm), 0.004)
+    np.testing.assert_allclose(cmd.velocity, v, rtol=1e-12)
 
 
-def test_implicit_servo_is_stable_where_explicit_pd_diverges():
+def test_implicit_step_is_stable_where_explicit_pd_diverges():
     # A finger joint without armature: I = 7e-6 kg m^2, kp = 3, kd = 0.16, dt = 4 ms (kd dt / I ~ 90).
     inertia, kp, kd, dt = 7e-6, 3.0, 0.16, 0.004
     q_imp = q_exp = 0.1
     v_imp = v_exp = 0.0
     for _ in range(50):
-        tau = servo_torque(np.array([q_imp]), np.array([v_imp]), np.zeros(1), np.zeros(1), kp, kd, 0.0,
-                           np.zeros(1), np.inf, np.array([[inertia]]), dt)[0]
-        v_imp += dt * tau / inertia
+        v_imp = servo_command(np.array([q_imp]), np.array([v_imp]), np.zeros(1), np.zeros(1), kp, kd, 0.0, 0.0,
+                              np.zeros(1), np.zeros(1), np.inf, np.array([[inertia]]), dt).velocity[0]
         q_imp += dt * v_imp
         v_exp += dt * (-kp * q_exp - kd * v_exp) / inertia
         q_exp += dt * v_exp
@@ -456,9 +462,13 @@ def _step_response(robot, joint: str, kp_j: float, kd_j: float, step: float, dur
     return np.arange(n + 1) * b.dt, y
 
 
+def _armature(robot, joint: str) -> float:
+    return float(robot.stacked("armature")[list(robot.joint_names).index(joint)])
+
+
 def test_pd_step_response_of_a_finger_joint_matches_the_second_order_closed_form(robot, urdf_root):
-    # finger_r_joint8 drives one link (plus a massless fingertip frame).
-    inertia = _joint_inertia(urdf_root, "finger_r_joint8")
+    # finger_r_joint8 drives one link (plus a massless fingertip frame); the servo adds the spec's armature.
+    inertia = _joint_inertia(urdf_root, "finger_r_joint8") + _armature(robot, "finger_r_joint8")
     omega, zeta = 20.0, 0.3
     kp, kd = inertia * omega**2, 2 * zeta * omega * inertia
     t, y = _step_response(robot, "finger_r_joint8", kp, kd, 0.2, 0.5)
@@ -468,18 +478,58 @@ def test_pd_step_response_of_a_finger_joint_matches_the_second_order_closed_form
     assert abs((y.max() - 1) - math.exp(-zeta * math.pi / math.sqrt(1 - zeta**2))) < 0.03     # overshoot
 
 
-def test_default_finger_gains_without_armature_give_the_overdamped_response(robot, urdf_root):
-    # kp = 3, kd = 0.16 on I ~ 7e-6 kg m^2 (no armature in Bullet): poles -kd/I (fast) and ~ -kp/kd (slow).
-    # An explicit PD would diverge at dt = 4 ms; the implicit servo follows the slow exponential.
+def test_default_finger_gains_give_the_near_critical_response_of_link_plus_armature(robot, urdf_root):
+    # kp = 3, kd = 0.16 on I = 6.5e-6 (link) + 2e-3 (armature) kg m^2: zeta = 1.03, real poles
+    # (kd -+ sqrt(kd^2 - 4 I kp)) / 2I, as on MuJoCo. Without the armature the link alone would give
+    # zeta = 18 (a fast pole at -kd/I and a 53 ms exponential); that is not what the servo does.
     j = list(robot.joint_names).index("finger_r_joint8")
-    inertia = _joint_inertia(urdf_root, "finger_r_joint8")
+    inertia = _joint_inertia(urdf_root, "finger_r_joint8") + _armature(robot, "finger_r_joint8")
     kp, kd = float(robot.stacked("kp")[j]), float(robot.stacked("kd")[j])
     t, y = _step_response(robot, "finger_r_joint8", kp, kd, 0.2, 0.3)
     disc = math.sqrt(kd**2 - 4 * inertia * kp)
     s1, s2 = (-kd + disc) / (2 * inertia), (-kd - disc) / (2 * inertia)
     expect = 1 - (s2 * np.exp(s1 * t) - s1 * np.exp(s2 * t)) / (s2 - s1)
-    assert np.abs(y - expect).max() < 0.05, f"max deviation {np.abs(y - expect).max():.3f} of the unit step"
+    assert np.abs(y - expect).max() < 0.03, f"max deviation {np.abs(y - expect).max():.3f} of the unit step"
     assert y.max() < 1.0 + 1e-3                                     # no overshoot
+
+
+def test_a_finger_held_by_a_contact_pushes_with_its_pd_force(robot):
+    # The distal index link flexes into the face of a heavy, frictionless box (zero gravity) and comes to
+    # rest on it. Then its servo torque kp e must balance the torque of the contact's normal forces about
+    # the joint axis (a law MuJoCo's joint obeys). A torque computed for free motion, the implicit servo's
+    # old behaviour, pushed with kd dt / (I + kd dt) of it missing (~1 %: the grasp failures on PyBullet).
+    names = list(robot.joint_names)
+    j = names.index("finger_r_joint8")
+    wall = ObjectSpec("wall", "box", (0.01, 0.03, 0.03), mass=1000.0)
+    b = _backend(SceneSpec(robot=robot, objects=(wall,), physics=ZERO_G), 1)
+    home = robot.home.astype(float)
+    b.reset([0], home[None], FAR_POSE[None])
+    link = b.link_pose("finger_r_link8")[0]
+    # Face 1 mm beside the capsule (radius 9.5 mm, along the link's z), on its flexion side (+x), box aligned with the link.
+    centre = link[:3] + quat_apply(link[3:], np.array([0.0095 + 0.001 + 0.01, 0.0, 0.012]))
+    b.reset([0], home[None], np.concatenate([centre, link[3:]])[None])
+    b.set_object_friction([0], [0.0])
+    kp, kd = robot.stacked("kp").copy(), robot.stacked("kd").copy()
+    kp[j] = 0.5                                                     # kp e ~ 0.03 N m at rest: ~1.3 N on the face
+    b.set_gains([0], kp[None], kd[None])
+    cmd = home.copy()
+    cmd[j] += 0.5
+    b.hold(cmd[None], 300)                                          # 1.2 s: settled on the face
+    servo, contact = [], []
+    for _ in range(20):
+        b.hold(cmd[None], 5)
+        q = b.joint_state()[0][0]
+        link = b.link_pose("finger_r_link8")[0]
+        axis = quat_apply(link[3:], np.array([0.0, 1.0, 0.0]))      # URDF <axis xyz="0 1 0"> of joint8
+        c = b.contacts(0)
+        assert set(c.link.tolist()) == {robot.hand.contact_links.index("finger_r_link8")}
+        on_hand = -c.forces[:, None] * c.normals                    # normals point into the object
+        contact.append(float(np.sum(np.cross(c.points - link[:3], on_hand) @ axis)))
+        servo.append(kp[j] * (cmd[j] - q[j]))
+    # Held short of q_cmd (the proximal joints give way too, so the distal one still turns ~0.44 rad).
+    assert 0.03 < np.mean(servo) / kp[j] < 0.45
+    assert np.mean(contact) == pytest.approx(-np.mean(servo), rel=0.05), (np.mean(servo), np.mean(contact))
+    b.close()
 
 
 def test_gravity_compensation_holds_the_arm_at_home_level_and_tilted(robot):
@@ -521,10 +571,12 @@ def test_raw_loop_reference_runs_the_same_model(robot):
     b.close()
 
 
-def test_zero_kp_joint_tracks_the_velocity_command(robot):
-    # kp = 0, kd > 0: tau = kd (qd_cmd - qd), so in zero gravity the joint settles at qd_cmd (time constant I / kd).
+def test_zero_kp_joint_tracks_the_velocity_command(robot, urdf_root):
+    # kp = 0, kd > 0: tau = kd (qd_cmd - qd), so in zero gravity the joint's velocity relaxes to qd_cmd as
+    # MuJoCo's implicit step gives it: v_k+1 = (I v_k + dt kd qd_cmd) / (I + dt kd), I = link + armature.
     names = list(robot.joint_names)
-    j = names.index("finger_r_joint7")
+    j = names.index("finger_r_joint8")
+    inertia = _joint_inertia(urdf_root, "finger_r_joint8") + _armature(robot, "finger_r_joint8")
     kp, kd = robot.stacked("kp").copy(), robot.stacked("kd").copy()
     kp[j] = 0.0
     b = _backend(SceneSpec(robot=robot, objects=(SPHERE,), physics=ZERO_G), 1)
@@ -536,9 +588,13 @@ def test_zero_kp_joint_tracks_the_velocity_command(robot):
     qd_cmd[0, :, j] = 0.5
     q_cmd[0, :, j] = home[j] + 0.5 * b.dt * np.arange(1, 51)       # consistent, though kp = 0 ignores it
     b.step(q_cmd, qd_cmd)
+    v, x = 0.0, 0.0
+    for _ in range(50):
+        v = (inertia * v + b.dt * kd[j] * 0.5) / (inertia + b.dt * kd[j])
+        x += b.dt * v
     q, qd = b.joint_state()
-    assert qd[0, j] == pytest.approx(0.5, rel=0.02)
-    assert q[0, j] - home[j] == pytest.approx(0.5 * 50 * b.dt, rel=0.05)
+    assert qd[0, j] == pytest.approx(v, rel=0.02)
+    assert q[0, j] - home[j] == pytest.approx(x, rel=0.02)
     b.close()
 
 

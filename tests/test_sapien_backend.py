@@ -186,6 +186,23 @@ def test_dropped_object_rests_at_half_height(spec):
     assert not b.faults().any()
 
 
+def test_contacts_stay_rigid_under_a_large_load():
+    """PhysX contacts are hard: a 36 g ball loaded with 30x its weight stays at its radius above the table.
+
+    The scripted grasp presses light objects with loads like this (docs/engines.md, "Scripted baseline");
+    MuJoCo's default soft contacts let the same ball sink (1 - d)/d * a/k = 5.7 mm at a = 300 m/s^2.
+    """
+    ball = ObjectSpec("ball", "sphere", (0.02,), mass=0.036)
+    for g in (9.81, 300.0):
+        b = _backend(SceneSpec(robot=None, objects=(ball,), physics=PhysicsSpec(gravity=(0.0, 0.0, -g))), 1)
+        b.reset([0], _none(1), _upright(1, z=ball.size[0]))
+        b.hold(_none(1), 250)    # 1 s
+        pose, vel = b.object_state()
+        assert abs(pose[0, 2] - ball.size[0]) < 1e-4, f"g = {g}: ball centre {pose[0, 2]:.6f} m, radius 0.02 m"
+        assert np.abs(vel[0, :3]).max() < 1e-3
+        b.close()
+
+
 def _slide(mu, pitch, table_friction, steps=100):
     """Speed gained along a table pitched by `pitch` over `steps` steps by a box released at rest."""
     box = ObjectSpec("box", "box", (0.03, 0.03, 0.02), mass=0.2, friction=mu)

@@ -300,10 +300,10 @@ class PybulletBackend(Backend):
             world.set_object_state(self.state.object_pose[0], self.state.object_vel[0])
             robot = self.scene.robot
             if robot is None:
-                return raw_step_rate(world, *([np.zeros(0)] * 5), nstep)
+                return raw_step_rate(world, *([np.zeros(0)] * 6), nstep)
             world.set_joints(self.state.q[0], self.state.qd[0])
             return raw_step_rate(world, self.state.q[0].copy(), self._kp[0], self._kd[0],
-                                 robot.stacked("effort"), robot.stacked("damping"), nstep)
+                                 robot.stacked("effort"), robot.stacked("damping"), robot.stacked("armature"), nstep)
         finally:
             world.close()
 

@@ -15,7 +15,7 @@ import pybullet as p
 
 from bgr.backends.base import Contacts
 from bgr.backends.pybullet import params
-from bgr.backends.pybullet.servo import servo_torque
+from bgr.backends.pybullet.servo import servo_command
 from bgr.backends.pybullet.world import World
 from bgr.scene import SceneSpec
 
@@ -102,6 +102,7 @@ class WorldGroup:
         self.kd = np.tile(robot.stacked("kd"), (n, 1)) if robot else np.zeros((n, 0))
         self.effort = robot.stacked("effort") if robot else np.zeros(0)
         self.damping = robot.stacked("damping") if robot else np.zeros(0)
+        self.armature = robot.stacked("armature") if robot else np.zeros(0)
         self.dof_perm = self.worlds[0].layout.dof_order if robot else np.zeros(0, dtype=int)
         self.tracked: list[int] = []
         if robot is not None:
@@ -179,16 +180,16 @@ class WorldGroup:
         perm = self.dof_perm
         qc_all, qdc_all = q_cmd[:, :, perm], qd_cmd[:, :, perm]
         kp, kd = self.kp[:, perm], self.kd[:, perm]
-        damping, effort = self.damping[perm], self.effort[perm]
+        damping, effort, armature = self.damping[perm], self.effort[perm], self.armature[perm]
         dt = self.scene.physics.dt
         for w in active:
-            reason = self._servo_world(worlds[w], qc_all[w], qdc_all[w], kp[w], kd[w], damping, effort, dt)
+            reason = self._servo_world(worlds[w], qc_all[w], qdc_all[w], kp[w], kd[w], damping, armature, effort, dt)
             if reason:
                 self._fault(w, reason)
             else:
                 self.refresh((w,))          # while this world's data is still in the cache
 
-    def _servo_world(self, world: World, q_cmd, qd_cmd, kp, kd, damping, effort, dt: float) -> int:
+    def _servo_world(self, world: World, q_cmd, qd_cmd, kp, kd, damping, armature, effort, dt: float) -> int:
         """Step one world through the T commands (DoF order); the fault reason that stopped it, or 0."""
         body, client, joints = world.robot, world.client, world.dof_joints
         nq = len(joints)
@@ -201,10 +202,15 @@ class WorldGroup:
                 speed = float(np.abs(qd).max())                   # NaN when any velocity is NaN
                 if not (speed < params.FAULT_JOINT_SPEED and math.isfinite(float(q.sum()))):
                     return JOINT_SPEED if math.isfinite(speed) and math.isfinite(float(q.sum())) else NONFINITE
-                tau_g, rows = world.dof_dynamics(q.tolist(), zero)
+                tau_g, tau_gc, rows = world.dof_dynamics(q.tolist(), qd.tolist(), zero)
+                tau_g = np.asarray(tau_g)
                 mass = np.fromiter(chain.from_iterable(rows), dtype=np.float64, count=nq * nq).reshape(nq, nq)
-                tau = servo_torque(q, qd, q_cmd[k], qd_cmd[k], kp, kd, damping, np.asarray(tau_g), effort, mass, dt)
-                p.setJointMotorControlArray(body, joints, p.TORQUE_CONTROL, forces=tau.tolist(), physicsClientId=client)
+                cmd = servo_command(q, qd, q_cmd[k], qd_cmd[k], kp, kd, damping, armature, tau_g,
+                                    np.asarray(tau_gc) - tau_g, effort, mass, dt)
+                p.setJointMotorControlArray(body, joints, p.VELOCITY_CONTROL, targetVelocities=cmd.velocity.tolist(),
+                                            forces=cmd.max_force.tolist(), physicsClientId=client)
+                p.setJointMotorControlArray(body, joints, p.TORQUE_CONTROL, forces=cmd.torque.tolist(),
+                                            physicsClientId=client)
                 p.stepSimulation(physicsClientId=client)
         except p.error:
             return ENGINE_ERROR

@@ -66,12 +66,26 @@ def bullet_restitution(restitution: float) -> float:
     return float(np.sqrt(restitution))
 
 
+# PhysicsSpec.solver_iterations counts iterations of MuJoCo's Newton solver, which converges in a
+# few of them. Bullet's projected Gauss-Seidel converges far more slowly on a light hand carried by a
+# heavy arm: with 30 sweeps a finger pressed on the table by the arm stops following its servo (the
+# solve ends with the finger's joint motors, limits and contacts unbalanced) and its distal joint
+# buckles backwards through its limit; the joint trajectories stop changing from ~150 sweeps on
+# (docs/engines.md). Each spec iteration is therefore PGS_SWEEPS_PER_ITERATION Bullet sweeps (210 by
+# default); Bullet ends a solve early once its residual is below solverResidualThreshold.
+PGS_SWEEPS_PER_ITERATION = 7
+
+
 def engine_parameters(dt: float, solver_iterations: int) -> dict:
     """Keyword arguments of `setPhysicsEngineParameter` for one world.
 
     - fixedTimeStep = dt and numSubSteps = 0: one stepSimulation is one Bullet step of dt, so the
-      joint torques computed before each call act for exactly one physics step;
-    - numSolverIterations from the spec (Bullet's sequential-impulse iterations);
+      joint commands computed before each call act for exactly one physics step;
+    - numSolverIterations = PGS_SWEEPS_PER_ITERATION x the spec's iterations (see above);
+    - useSplitImpulse = 0: every body here is a Bullet multibody, whose solver drops the split
+      (position-only) correction of rows deeper than splitImpulsePenetrationThreshold instead of
+      applying it, so with split impulses on a joint pushed more than 0.04 rad past its limit stays
+      there for good; off, the Baumgarte (ERP) correction that shallower rows get applies to all;
     - enableConeFriction = 1: Bullet's implicit friction cone (the counterpart of MuJoCo's elliptic cones);
     - deterministicOverlappingPairs = 1: worlds given the same inputs give the same results.
     """
@@ -79,10 +93,14 @@ def engine_parameters(dt: float, solver_iterations: int) -> dict:
         raise ValueError(f"PhysicsSpec.dt: expected > 0, got {dt}")
     if int(solver_iterations) < 1:
         raise ValueError(f"PhysicsSpec.solver_iterations: expected >= 1, got {solver_iterations}")
-    return dict(
+    out = dict(
         fixedTimeStep=float(dt),
         numSubSteps=0,
-        numSolverIterations=int(solver_iterations),
+        numSolverIterations=PGS_SWEEPS_PER_ITERATION * int(solver_iterations),
+        useSplitImpulse=0,
         enableConeFriction=1,
         deterministicOverlappingPairs=1,
     )
+    import os, json  # EXPERIMENT
+    out.update(json.loads(os.environ.get("BGR_PB_EXTRA", '{}')))
+    return out

@@ -258,18 +258,19 @@ class World:
         states = p.getJointStates(self.robot, self._joint_list, physicsClientId=self.client)
         return np.array([s[0] for s in states]), np.array([s[1] for s in states])
 
-    def dof_dynamics(self, q_dof: list, zero: list):
-        """Gravity torque (inverse dynamics at zero velocity and acceleration) and mass matrix rows at q, DoF order."""
-        c = self.client
-        if self._gravity_in_base is None:
-            tau_g = p.calculateInverseDynamics(self.robot, q_dof, zero, zero, physicsClientId=c)
-        else:
+    def dof_dynamics(self, q_dof: list, qd_dof: list, zero: list):
+        """Gravity torque, gravity + Coriolis torque (inverse dynamics at zero acceleration) and mass matrix rows at q, DoF order."""
+        c, body = self.client, self.robot
+        tilted = self._gravity_in_base is not None
+        if tilted:       # Bullet's inverse dynamics of a fixed base uses the gravity vector as given, in the base frame
             p.setGravity(*self._gravity_in_base, physicsClientId=c)
-            try:
-                tau_g = p.calculateInverseDynamics(self.robot, q_dof, zero, zero, physicsClientId=c)
-            finally:
+        try:
+            tau_g = p.calculateInverseDynamics(body, q_dof, zero, zero, physicsClientId=c)
+            tau_gc = p.calculateInverseDynamics(body, q_dof, qd_dof, zero, physicsClientId=c)
+        finally:
+            if tilted:
                 p.setGravity(*self.scene.physics.gravity, physicsClientId=c)
-        return tau_g, p.calculateMassMatrix(self.robot, q_dof, physicsClientId=c)
+        return tau_g, tau_gc, p.calculateMassMatrix(body, q_dof, physicsClientId=c)
 
     def step(self) -> None:
         p.stepSimulation(physicsClientId=self.client)

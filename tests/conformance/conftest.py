@@ -20,7 +20,7 @@ from bgr.backends import available_backends, make_backend
 
 # Engines whose joints have a reflected rotor inertia (armature). PyBullet has none (docs/engines.md):
 # its expected joint inertia is the links' alone.
-HAS_ARMATURE = {"mujoco": True, "sapien": True, "pybullet": False}
+HAS_ARMATURE = {"mujoco": True, "sapien": True, "pybullet": True}
 
 
 @pytest.fixture(params=available_backends())
