@@ -37,6 +37,7 @@ from bgr.tasks import rewards
 from bgr.tasks.grasp_lift import EpisodeDraw, GraspLiftConfig, draw_episodes
 
 OBS_KEYS = ("observation", "critic_observation", "student_observation")
+ARM_QD_MAX = 1.5   # rad/s, arm joint-velocity bound of the low-level controller (below the Rizon's limits)
 
 
 def yaw_quat(yaw: np.ndarray) -> np.ndarray:
@@ -111,7 +112,7 @@ class GraspLiftEnv(EnvBase):
         self.arm = self._make_arm(arm, lift_delay)
         self.controller = LowLevelController(
             self.chain, num_envs, self.n_hand, self.robot.arm.lower, self.robot.arm.upper,
-            arm_qd_max=1.5, hand_v_max=hand.v_max, hand_d=hand.slow_down_distance,
+            arm_qd_max=ARM_QD_MAX, hand_v_max=hand.v_max, hand_d=hand.slow_down_distance,
             config=LowLevelConfig(dt=self.scene.physics.dt, nstep=config.physics_steps_per_policy))
         self.history = JointHistory(num_envs, config.history, self.n_hand)
         self.kp0, self.kd0 = self.robot.stacked("kp"), self.robot.stacked("kd")
