@@ -1,12 +1,14 @@
 """The PyBullet backend: N worlds, one DIRECT client each, spread over worker processes.
 
 Semantics (see backends/base.py and docs/engines.md):
-- joints: default velocity motors disabled; before every physics step tau = pd_torque(q, qd+,
-  q_cmd[k], qd_cmd[k], kp, kd, tau_g(q), effort) - d qd+ is applied with TORQUE_CONTROL, tau_g from
-  `calculateInverseDynamics` at zero velocity and acceleration (the robot's own gravity torque) and
-  qd+ the end-of-step velocity of the implicit (MuJoCo implicitfast-like) step of the clipped law
-  (servo.py; Bullet integrates torques explicitly, which diverges on light finger links);
-- passive damping and joint limits from the spec; armature is not available (warned at build);
+- joints: before every physics step the servo (servo.py) takes MuJoCo's implicit step of Eq. 5 for
+  q_cmd[k], qd_cmd[k] (clip(PD + tau_g) with the armature on the diagonal of the mass matrix and
+  kd + d implicit), without contacts; its end-of-step velocity is the target of each joint's Bullet
+  velocity motor, bounded by the actuator force at that velocity or held still, and tau_g (inverse
+  dynamics at zero velocity and acceleration) is applied with TORQUE_CONTROL. Bullet's solver then
+  balances motors, joint limits and contacts together, so a joint stopped by a contact pushes with
+  its PD force, as on MuJoCo;
+- passive damping and joint limits from the spec; armature emulated as above (warned at build);
 - friction and restitution: per-body coefficients chosen so Bullet's products give MuJoCo's pair values
   (Bullet's multibody restitution is unreliable and warned about when nonzero);
 - worlds with a non-finite state or a joint/object faster than the thresholds in `params` are

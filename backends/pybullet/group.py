@@ -156,10 +156,11 @@ class WorldGroup:
 
     # ------------------------------------------------------------- stepping
     def step(self, q_cmd: np.ndarray, qd_cmd: np.ndarray) -> None:
-        """T physics steps; before step k every joint gets the servo torque of q_cmd[:, k], qd_cmd[:, k] (servo.py).
+        """T physics steps; before step k every joint gets the servo command of q_cmd[:, k], qd_cmd[:, k] (servo.py).
 
-        Eq. 5 with gravity compensation, evaluated at the implicit end-of-step velocity; a world whose
-        joints turn non-finite or too fast is flagged before its torque is applied and not stepped again.
+        Eq. 5 with gravity compensation as MuJoCo's implicit step: a velocity-motor target and force
+        bound, plus the gravity torque; a world whose joints turn non-finite or too fast is flagged
+        before its command is applied and not stepped again.
         """
         n, horizon = q_cmd.shape[0], q_cmd.shape[1]
         active = [w for w in range(n) if not self.state.faults[w]]

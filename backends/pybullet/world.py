@@ -95,9 +95,10 @@ def fidelity_warnings(scene: SceneSpec) -> list[str]:
         arm = robot.stacked("armature")
         if np.any(arm != 0.0):
             names = [n for n, a in zip(robot.joint_names, arm) if a != 0.0]
-            out.append(f"PyBullet backend: joint armature is not supported by PyBullet and is ignored for "
-                       f"{len(names)} joints of robot {robot.name!r} (e.g. {names[0]!r}: {arm[arm != 0][0]} kg m^2); "
-                       f"see docs/engines.md")
+            out.append(f"PyBullet backend: PyBullet has no joint armature; for {len(names)} joints of robot "
+                       f"{robot.name!r} (e.g. {names[0]!r}: {arm[arm != 0][0]} kg m^2) it is emulated by the servo "
+                       f"(the joints follow MuJoCo's armature-loaded implicit step), but in an impact only the links' "
+                       f"own momentum is transferred; see docs/engines.md")
     if scene.physics.restitution > 0.0:
         out.append(f"PyBullet backend: PhysicsSpec.restitution = {scene.physics.restitution} is passed to Bullet, "
                    f"whose multibody restitution depends on impact timing (speculative contacts) and can be lost; "
