@@ -159,6 +159,21 @@ class Backend(ABC):
         code in the loop, one thread.
         """
 
+    # ------------------------------------------------------ exact resume
+    supports_state: ClassVar[bool] = False
+
+    def get_state(self) -> dict[str, np.ndarray]:
+        """Everything that determines the worlds' future (physics state, per-world parameters), as arrays.
+
+        With `set_state` it makes training resume exactly; engines that cannot capture their solver
+        state set `supports_state = False` and resumed runs start fresh episodes instead.
+        """
+        raise NotImplementedError(f"the {self.name} backend cannot capture its state (supports_state = False)")
+
+    def set_state(self, state: dict[str, np.ndarray]) -> None:
+        """Restore a `get_state` snapshot of a backend built for the same scene and num_envs."""
+        raise NotImplementedError(f"the {self.name} backend cannot restore a state (supports_state = False)")
+
     def close(self) -> None:
         """Release engine resources (worker processes, clients)."""
 

@@ -79,9 +79,32 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return run_bench_cli(args)
 
 
+def cmd_train(args: argparse.Namespace) -> int:
+    _check_backend(args.backend)
+    from bgr.learn.train import config_from_args, train_teacher
+
+    folder = train_teacher(config_from_args(args) if args.resume is None else None, args.out, args.resume,
+                           budget=args.budget if args.resume is not None else None)
+    print(f"teacher run finished: {folder}/policy.pt")
+    return 0
+
+
+def cmd_curves(args: argparse.Namespace) -> int:
+    from bgr.learn.curves import plot_curves
+
+    runs = {}
+    for item in args.runs:
+        label, _, path = item.rpartition("=")
+        runs[label or Path(path).name] = Path(path)
+    print(f"wrote {plot_curves(runs, args.out, window=args.window)}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="bgr", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
+    from bgr.synergy_cli import add_synergy_parser   # `bgr synergy fit|plot` (Eq. 1 posture basis)
+    add_synergy_parser(sub, _robot_args)
 
     robots = sub.add_parser("robots", help="inspect robot YAML files")
     robots_sub = robots.add_subparsers(dest="robots_command", required=True)
@@ -96,7 +119,9 @@ def build_parser() -> argparse.ArgumentParser:
     ev = sub.add_parser("eval", help="evaluate a policy with the paper's protocol")
     _backend_arg(ev)
     _robot_args(ev)
-    ev.add_argument("--policy", default="scripted", help="scripted, or a checkpoint file; default: %(default)s")
+    ev.add_argument("--policy", default="student",
+                    help="student or teacher (the shipped policies), scripted (baseline), or a checkpoint file "
+                         "(RUN/policy.pt); default: %(default)s")
     ev.add_argument("--episodes", type=int, default=50)
     ev.add_argument("--seed", type=int, default=0)
     ev.add_argument("--num-envs", type=int, default=0, help="parallel worlds (0: one per episode, at most 64)")
@@ -129,6 +154,31 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--rounds", type=int, default=5, help="interleaved rounds; medians are reported")
     bench.add_argument("--out", type=Path, default=None, help="write DIR/bench.json")
     bench.set_defaults(func=cmd_bench)
+    train = sub.add_parser("train", help="train the privileged PPO teacher (run folder, logs, checkpoints)")
+    _backend_arg(train)
+    _robot_args(train)
+    train.add_argument("--objects", default="default", help="object set; default: %(default)s")
+    train.add_argument("--budget", default=None,
+                       help="time ('2h', '45m') or env frames ('5M'); default 2h; with --resume: the new total")
+    train.add_argument("--num-envs", type=int, default=64, help="parallel worlds; default: %(default)s")
+    train.add_argument("--seed", type=int, default=0)
+    train.add_argument("--threads", type=int, default=0, help="physics threads/workers (0: all cores)")
+    train.add_argument("--torch-threads", type=int, default=0, help="learner threads (0: torch's default)")
+    train.add_argument("--steps-per-env", type=int, default=None, help="PPO rollout length T per iteration")
+    train.add_argument("--lr", type=float, default=None, help="Adam learning rate")
+    train.add_argument("--epochs", type=int, default=None, help="PPO epochs per iteration")
+    train.add_argument("--checkpoint-minutes", type=float, default=5.0, help="checkpoint period; default: %(default)s")
+    train.add_argument("--out", type=Path, default=None, help="run folder (default: runs/teacher-DATE)")
+    train.add_argument("--resume", type=Path, default=None, help="continue the run in this folder exactly")
+    train.set_defaults(func=cmd_train)
+
+    curves = sub.add_parser("curves", help="learning curves (success vs wall-clock and env frames) of run folders")
+    curves.add_argument("runs", nargs="+", help="run folders, optionally labelled: teacher=runs/teacher-1")
+    curves.add_argument("--window", type=int, default=10, help="moving-average window (iterations)")
+    curves.add_argument("--out", type=Path, default=Path("curves.png"), help="PNG file to write")
+    curves.set_defaults(func=cmd_curves)
+    from bgr.learn.distill_cli import add_distill_parser   # `bgr distill` (DAgger student)
+    add_distill_parser(sub, _backend_arg, _robot_args, _check_backend)
     return parser
 
 

@@ -65,17 +65,27 @@ def evaluate(backend: str, robot: str | RobotSpec = "default", policy: str = "sc
     """Evaluate `policy` for `episodes` episodes; episode e uses object e mod K of the object set."""
     if episodes < 1:
         raise ValueError(f"episodes: expected a positive integer, got {episodes}")
-    if policy != "scripted":
-        raise ValueError(f"policy: expected 'scripted' (learned checkpoints come with training), got {policy!r}")
     spec = robot if isinstance(robot, RobotSpec) else load_robot(robot, asset_dir=asset_dir)
     objects = default_objects()
     n = num_envs or min(episodes, 64)
     cfg = evaluation_config(protocol)
-    env = GraspLiftEnv(backend, spec, objects, num_envs=n, config=cfg, arm="timer",
-                       lift_delay=SCRIPTED_LIFT_DELAY_S, seed=seed, num_threads=threads,
-                       object_sequence=np.arange(episodes) % len(objects))
+    common = dict(num_envs=n, seed=seed, num_threads=threads, object_sequence=np.arange(episodes) % len(objects))
+    provenance = {}
+    if policy == "scripted":
+        # The paper's scripted baseline: fixed closure, timer lift, no synergy prior.
+        env = GraspLiftEnv(backend, spec, objects, config=cfg, arm="timer", lift_delay=SCRIPTED_LIFT_DELAY_S,
+                           synergy=None, **common)
+        pol = scripted_policy(env)
+    else:
+        from bgr.learn.checkpoint import file_sha256
+        from bgr.learn.policies import resolve_policy
+
+        learned = resolve_policy(policy, spec)
+        env = GraspLiftEnv(backend, spec, objects, config=replace(cfg, beta=learned.beta), arm="training",
+                           synergy=learned.synergy, **common)
+        pol = learned.attach(env)
+        provenance = {"checkpoint": learned.source, "checkpoint_sha256": file_sha256(learned.source)}
     env.set_seed(seed)
-    pol = scripted_policy(env)
     outcomes: list = []
     t0 = time.perf_counter()
     try:
@@ -88,6 +98,7 @@ def evaluate(backend: str, robot: str | RobotSpec = "default", policy: str = "sc
         env.close()
     summary = summarize(outcomes)
     summary.update(backend=backend, policy=policy, robot=spec.name, seed=seed, protocol=protocol_dict(protocol),
+                   **provenance,
                    wall_time_s=time.perf_counter() - t0,
                    outcomes=[o.__dict__ for o in outcomes])
     return summary

@@ -30,6 +30,13 @@ class PhysicsSpec:
     # out during a lift (see docs/engines.md); other engines ignore these two.
     mujoco_cone: str = "elliptic"
     mujoco_impratio: float = 10.0
+    # MuJoCo contact softness, set on every geom: solref (timeconst s, dampratio) and solimp
+    # (dmin, dmax, width m, midpoint, power). MuJoCo's defaults, (0.02, 1) and (0.9, 0.95, ...),
+    # let a light object under the hand's push sink ~6 mm; these (timeconst 2 dt, impedance
+    # 0.99-0.999) keep it within ~0.2 mm, closer to the rigid contacts of Bullet and PhysX
+    # (docs/engines.md, "Scripted baseline"). Other engines ignore them.
+    mujoco_contact_solref: tuple[float, float] = (0.008, 1.0)
+    mujoco_contact_solimp: tuple[float, float, float, float, float] = (0.99, 0.999, 0.001, 0.5, 2.0)
 
 
 @dataclass(frozen=True)

@@ -22,7 +22,7 @@ def grasp_contact_sheet(robot="default", object_index: int = 0, times_s=(0.0, 1.
     if not 0 <= object_index < len(objects):
         raise ValueError(f"object_index: expected 0..{len(objects) - 1}, got {object_index}")
     env = GraspLiftEnv("mujoco", robot, objects, num_envs=1, config=evaluation_config(EvalProtocol()),
-                       arm="timer", lift_delay=SCRIPTED_LIFT_DELAY_S, seed=seed, num_threads=1,
+                       arm="timer", lift_delay=SCRIPTED_LIFT_DELAY_S, synergy=None, seed=seed, num_threads=1,
                        asset_dir=asset_dir, object_sequence=np.array([object_index]))
     renderer = WorldRenderer(env.backend, 0, width, height)
     try:

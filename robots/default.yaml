@@ -106,4 +106,4 @@ hand:
     finger_r_link18: 0.5
     finger_r_link19: 0.75
     finger_r_link20: 1.0
-  synergy: null
+  synergy: default/synergy.npz   # Eq. 1 PCA basis of default/postures.yaml (docs/synergy.md)

@@ -306,3 +306,44 @@ def test_lowlevel_controller_tracks_palm_and_integrates_hand(rizon):
     err = np.linalg.norm(pose_error(mat_to_pose(rizon.fk(q_arm)), target), axis=1)
     assert np.all(err < 1e-4), err
     np.testing.assert_allclose(hand_cmd, hand_tgt, atol=1e-6)
+
+
+def test_blocked_arm_command_lead_is_bounded_by_the_target_depth(rizon):
+    """Arm held at q0 (blocked) under a target 3-4 cm away: no wind-up with the default command-based error.
+
+    "command": the command converges to an IK solution of the target (FK(q_cmd) = target) and stays
+    there, so its lead over the blocked q is the same after 60 and after 120 policy steps.
+    "measured": at a fixed measured q the IK rate is the same every step, so the lead grows linearly,
+    k nstep dt qd0 after k steps (qd0 = clipped DLS rate at q0), the wind-up the default avoids.
+    """
+    N, dt, nstep = 2, 0.004, 21
+    q0 = np.tile([0.0, -0.6, 0.0, 1.5, 0.0, 0.7, 0.0], (N, 1))
+    palm0 = mat_to_pose(rizon.fk(q0))
+    target = palm0.copy()
+    target[:, 2] -= [0.03, 0.04]                     # 3 and 4 cm below the blocked palm
+    cmd = ArmCommand(target, np.ones(N, bool))
+    assert LowLevelConfig().error_source == "command"
+    ctrl = LowLevelController(rizon, N, 0, rizon.lower, rizon.upper, rizon.velocity, hand_v_max=2.0, hand_d=0.1,
+                              config=LowLevelConfig(dt=dt, nstep=nstep))
+    ctrl.reset(None, q0)
+    leads = {}
+    for k in range(1, 121):
+        ctrl.step(cmd, np.zeros((N, 0)), q0)
+        if k in (60, 120):
+            leads[k] = ctrl.q_cmd - q0
+    np.testing.assert_allclose(leads[120], leads[60], atol=1e-9)
+    err = np.linalg.norm(pose_error(mat_to_pose(rizon.fk(ctrl.q_cmd)), target), axis=1)
+    assert np.all(err < 1e-5), err
+
+    cfg = LowLevelConfig(dt=dt, nstep=nstep, error_source="measured")
+    wound = LowLevelController(rizon, N, 0, rizon.lower, rizon.upper, rizon.velocity, hand_v_max=2.0, hand_d=0.1,
+                               config=cfg)
+    wound.reset(None, q0)
+    T, J = rizon.fk_and_jacobian(q0)
+    twist = bounded_twist(pose_error(mat_to_pose(T), target), cfg.max_linear, cfg.max_angular,
+                          cfg.linear_slowdown, cfg.angular_slowdown)
+    qd0 = clip_velocity(dls_ik(J, twist, cfg.damping), rizon.velocity)
+    for k in range(1, 6):
+        wound.step(cmd, np.zeros((N, 0)), q0)
+        np.testing.assert_allclose(wound.q_cmd - q0, k * nstep * dt * qd0, rtol=1e-9, atol=1e-12)
+    assert np.all(np.linalg.norm(wound.q_cmd - q0, axis=1) > np.linalg.norm(leads[120], axis=1))

@@ -60,6 +60,52 @@ def test_dropped_object_rests_at_half_height(spec):
     assert not b.faults().any()
 
 
+def _soft_contact_sink(accel: float, solref, solimp) -> float:
+    """MuJoCo's steady penetration under acceleration a: r = (1 - d) / d^2 * a / k, d = d(r) (fixed point).
+
+    At rest the constrained acceleration (1 - d) a0 + d aref vanishes, with aref = -k d r (MuJoCo
+    scales the reference stiffness by the impedance), k = 1 / (dmax^2 timeconst^2 dampratio^2) and
+    d(r) the solimp sigmoid from dmin at r = 0 to dmax at r = width (MuJoCo docs, "Solver parameters").
+    """
+    tc, dr = solref
+    dmin, dmax, width, mid, power = solimp
+    k = 1.0 / (dmax ** 2 * tc ** 2 * dr ** 2)
+
+    def d(r):
+        x = min(r / width, 1.0)
+        y = x ** power / mid ** (power - 1) if x <= mid else 1 - (1 - x) ** power / (1 - mid) ** (power - 1)
+        return dmin + y * (dmax - dmin)
+
+    r = 0.0
+    for _ in range(200):
+        r = (1 - d(r)) / d(r) ** 2 * accel / k
+    return r
+
+
+@pytest.mark.parametrize("contact", ["default", "mujoco"], ids=["PhysicsSpec", "mujoco-defaults"])
+def test_loaded_ball_sinks_the_soft_contact_depth(contact):
+    # A 36 g ball under 30 g (the scripted grasp's push on light objects, docs/engines.md) sinks by the
+    # closed-form depth: 0.18 mm with PhysicsSpec's contacts, 6.0 mm with MuJoCo's own defaults.
+    ball = ObjectSpec("ball", "sphere", (0.02,), mass=0.036)
+    phys = PhysicsSpec(gravity=(0.0, 0.0, -300.0))
+    if contact == "mujoco":
+        phys = replace(phys, mujoco_contact_solref=(0.02, 1.0), mujoco_contact_solimp=(0.9, 0.95, 0.001, 0.5, 2.0))
+    b = MujocoBackend(SceneSpec(robot=None, objects=(ball,), physics=phys), 1, num_threads=1)
+    b.reset([0], _none(1), _upright(1, z=ball.size[0]))
+    b.hold(_none(1), 250)    # 1 s
+    sink = ball.size[0] - b.object_state()[0][0, 2]
+    want = _soft_contact_sink(300.0, phys.mujoco_contact_solref, phys.mujoco_contact_solimp)
+    assert abs(sink - want) < 0.05 * want + 1e-6, (sink, want)
+    assert (want < 3e-4) if contact == "default" else (want > 5e-3)
+
+
+def test_contact_softness_is_validated():
+    for kw in (dict(mujoco_contact_solref=(0.004, 1.0)), dict(mujoco_contact_solref=(0.01,)),
+               dict(mujoco_contact_solimp=(0.99, 0.9, 0.001, 0.5, 2.0))):
+        with pytest.raises(ValueError, match="mujoco_contact_sol"):
+            MujocoBackend(SceneSpec(robot=None, objects=(BOX,), physics=PhysicsSpec(**kw)), 1, num_threads=1)
+
+
 def test_every_default_object_stays_at_its_stable_rest_after_a_kick():
     objs = default_objects()
     n = len(objs)

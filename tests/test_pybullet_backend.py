@@ -372,6 +372,38 @@ def urdf_root(robot):
     return ET.parse(composed_urdf(robot)).getroot()
 
 
+def test_two_processes_give_the_numbers_of_one_with_the_robot_touching_objects(robot):
+    # Block 0 is stepped in the caller's process, block 1 in a worker: the same worlds must give the
+    # same numbers bit for bit as one process, joints, objects, contact flags and contacts alike.
+    scene = SceneSpec(robot=robot, objects=(BOX, SPHERE), physics=ZERO_G)
+    home = robot.home.astype(float)
+    close = home.copy()
+    close[robot.hand_slice] = robot.hand.close
+    cmd = np.linspace(home, close, 40)[None].repeat(3, axis=0)
+    out = []
+    for threads in (1, 2):
+        b = _backend(scene, 3, num_threads=threads)
+        assert b.num_workers == threads
+        hand = b.link_pose(robot.hand.palm.link)[:, :3]
+        # an object floating under each hand, where the closing fingers sweep
+        b.reset(np.arange(3), np.tile(home, (3, 1)), _poses(hand - [0.0, 0.0, 0.05]))
+        rec = []
+        for k in range(14):
+            if k < 4:
+                b.step(cmd[:, 10 * k:10 * k + 10], np.zeros_like(cmd[:, :10]))
+            else:
+                b.hold(close[None].repeat(3, axis=0), 10)
+            c1, c2 = b.contacts(1), b.contacts(2)              # worlds of block 0 and block 1
+            rec.append((np.concatenate(b.joint_state() + b.object_state(), axis=1), b.contact_flags(),
+                        c1.points, c1.forces, c2.points, c2.normals))
+        out.append(rec)
+        b.close()
+    assert any(r[1].any() for r in out[0])                          # the fingers did touch
+    for one, two in zip(out[0], out[1]):
+        for a, b_ in zip(one, two):
+            np.testing.assert_array_equal(a, b_)
+
+
 def test_building_with_armature_warns_and_names_the_missing_feature(robot):
     with pytest.warns(RuntimeWarning, match="armature"):
         PybulletBackend(SceneSpec(robot=robot, objects=(SPHERE,)), 1, num_threads=1).close()

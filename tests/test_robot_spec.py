@@ -21,6 +21,7 @@ DEFAULT_YAML = ROBOTS / "default.yaml"
 ASSETS = Path(__file__).resolve().parents[2] / "shared" / "assets"
 BASE = yaml.safe_load(DEFAULT_YAML.read_text())
 BASE["description"][0]["file"] = str(procedural.OUTPUT)      # absolute, so copies load from tmp
+BASE["hand"]["synergy"] = str(ROBOTS / BASE["hand"]["synergy"])
 
 
 def write(tmp_path: Path, doc: dict, name: str = "robot.yaml") -> Path:
@@ -102,6 +103,7 @@ def test_yaml12_exponent_and_rpy(tmp_path):
     path = tmp_path / "e.yaml"
     text = DEFAULT_YAML.read_text().replace("armature: 0.002", "armature: 2e-3")
     text = text.replace("file: default/bgr_default.urdf", f"file: {procedural.OUTPUT}")
+    text = text.replace("synergy: default/", f"synergy: {ROBOTS}/default/")
     text = text.replace("quat: [0.0, 0.7071067811865476, 0.0, 0.7071067811865476]",
                         "rpy: [3.141592653589793, -1.5707963267948966, 0.0]")
     path.write_text(text)
@@ -248,6 +250,7 @@ def test_collision_exclude_pairs_are_read_and_checked(tmp_path):
 
     text = (files("bgr.robots") / "default.yaml").read_text()
     text = text.replace("file: default/", f"file: {files('bgr.robots')}/default/")
+    text = text.replace("synergy: default/", f"synergy: {files('bgr.robots')}/default/")
     good = tmp_path / "good.yaml"
     good.write_text(text + "\ncollision_exclude:\n  - [hx5_d20_right_base, finger_r_link2]\n")
     assert load_robot(good).collision_exclude == (("hx5_d20_right_base", "finger_r_link2"),)

@@ -190,7 +190,8 @@ def test_contacts_stay_rigid_under_a_large_load():
     """PhysX contacts are hard: a 36 g ball loaded with 30x its weight stays at its radius above the table.
 
     The scripted grasp presses light objects with loads like this (docs/engines.md, "Scripted baseline");
-    MuJoCo's default soft contacts let the same ball sink (1 - d)/d * a/k = 5.7 mm at a = 300 m/s^2.
+    MuJoCo's own default soft contacts let the same ball sink (1 - d)/d^2 * a/k = 6.0 mm at a = 300 m/s^2
+    (0.18 mm with PhysicsSpec's MuJoCo contacts; test_mujoco_backend.py).
     """
     ball = ObjectSpec("ball", "sphere", (0.02,), mass=0.036)
     for g in (9.81, 300.0):

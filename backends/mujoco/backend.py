@@ -357,5 +357,41 @@ class MujocoBackend(Backend):
         """(object index, scale) of every world, (num_envs,) each."""
         return self._object_index.copy(), self._object_scale.copy()
 
+    # ------------------------------------------------------ exact resume
+    supports_state = True
+    _STATE_FIELDS = ("qpos", "qvel", "act", "qacc_warmstart", "ctrl", "time", "qfrc_applied", "xfrc_applied")
+
+    def get_state(self) -> dict[str, np.ndarray]:
+        """Per-world object, mass, friction, gains, held command, faults and MuJoCo's integration state."""
+        g, b = self.layout.object_geom, self.layout.object_body
+        state = {"object_index": self._object_index.copy(), "object_scale": self._object_scale.copy(),
+                 "object_mass": np.array([m.body_mass[b] for m in self.models]),
+                 "object_friction": np.array([m.geom_friction[g, 0] for m in self.models]),
+                 "kp": self._kp.copy(), "kd": self._kd.copy(),
+                 "last_q_cmd": self._last_q_cmd.copy(), "last_qd_cmd": self._last_qd_cmd.copy(),
+                 "fault": self._fault.copy()}
+        state.update({f"data.{f}": self._batch.bind(f).copy() for f in self._STATE_FIELDS})
+        return state
+
+    def set_state(self, state: dict[str, np.ndarray]) -> None:
+        expected = {"object_index", "object_scale", "object_mass", "object_friction", "kp", "kd", "last_q_cmd",
+                    "last_qd_cmd", "fault", *(f"data.{f}" for f in self._STATE_FIELDS)}
+        if set(state) != expected:
+            raise ValueError(f"set_state: expected keys {sorted(expected)}, got {sorted(state)}")
+        ids = np.arange(self.num_envs)
+        self.set_object(ids, state["object_index"], state["object_scale"])
+        self.set_object_mass(ids, state["object_mass"])
+        self.set_object_friction(ids, state["object_friction"])
+        self.set_gains(ids, state["kp"], state["kd"])
+        self._last_q_cmd[:], self._last_qd_cmd[:] = state["last_q_cmd"], state["last_qd_cmd"]
+        for f in self._STATE_FIELDS:
+            dst, src = self._batch.bind(f), np.asarray(state[f"data.{f}"])
+            if src.shape != dst.shape:
+                raise ValueError(f"set_state(data.{f}): expected shape {dst.shape}, got {src.shape}")
+            dst[...] = src
+        self._fault[:] = state["fault"]
+        self._fault_reason = ["restored fault" if f else "" for f in self._fault]
+        self._stale = True
+
     def close(self) -> None:
         self._batch = None

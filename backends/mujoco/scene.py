@@ -215,7 +215,27 @@ def build_spec(scene: SceneSpec, object_index: int, scale: float = 1.0) -> mujoc
                 objtype=mujoco.mjtObj.mjOBJ_BODY, objname=link, reftype=mujoco.mjtObj.mjOBJ_BODY, refname=OBJECT_BODY,
                 intprm=[1 << int(mujoco.mjtConDataField.mjCONDATA_FOUND), 0, 1],   # data=found, no reduce, 1 slot
             )
+    _set_contact_softness(spec, phys)
     return spec
+
+
+def _set_contact_softness(spec: mujoco.MjSpec, phys) -> None:
+    """Give every geom PhysicsSpec's contact solref/solimp (so every contact pair uses them)."""
+    solref = tuple(float(x) for x in phys.mujoco_contact_solref)
+    solimp = tuple(float(x) for x in phys.mujoco_contact_solimp)
+    if len(solref) != 2 or not solref[0] > 0 or not solref[1] > 0:
+        raise ValueError(f"PhysicsSpec.mujoco_contact_solref: expected (timeconst > 0, dampratio > 0), got {solref}")
+    if solref[0] < 2 * phys.dt - 1e-12:
+        # MuJoCo would silently raise it to 2 dt (refsafe); refuse instead of ignoring the input.
+        raise ValueError(f"PhysicsSpec.mujoco_contact_solref: timeconst {solref[0]} s is below 2 dt = "
+                         f"{2 * phys.dt} s, which MuJoCo clamps to 2 dt")
+    if (len(solimp) != 5 or not 0 < solimp[0] <= solimp[1] < 1 or not solimp[2] > 0
+            or not 0 < solimp[3] < 1 or not solimp[4] >= 1):
+        raise ValueError("PhysicsSpec.mujoco_contact_solimp: expected (dmin, dmax, width, midpoint, power) with "
+                         f"0 < dmin <= dmax < 1, width > 0, 0 < midpoint < 1, power >= 1, got {solimp}")
+    for g in spec.geoms:
+        g.solref = list(solref)
+        g.solimp = list(solimp)
 
 
 def compile_world(scene: SceneSpec, object_index: int, scale: float = 1.0) -> mujoco.MjModel:

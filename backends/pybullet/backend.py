@@ -62,7 +62,11 @@ def _blocks(num_envs: int, workers: int) -> list[tuple[int, int]]:
 
 
 class PybulletBackend(Backend):
-    """N worlds of `scene` on PyBullet; `num_threads` worker processes (0: one per available CPU, at most N)."""
+    """N worlds of `scene` on PyBullet over `num_threads` processes (0: one per available CPU, at most N).
+
+    The worlds are split into contiguous blocks, one per process: block 0 is stepped in the caller's
+    process, the others in worker processes (workers.py), concurrently.
+    """
 
     name = "pybullet"
 
@@ -87,36 +91,53 @@ class PybulletBackend(Backend):
         self._kp = np.tile(robot.stacked("kp"), (self.num_envs, 1)) if robot else np.zeros((self.num_envs, 0))
         self._kd = np.tile(robot.stacked("kd"), (self.num_envs, 1)) if robot else np.zeros((self.num_envs, 0))
         self._pool: WorkerPool | None = None
-        self._group: WorldGroup | None = None
+        self._group: WorldGroup | None = None          # the worlds stepped in this process (block 0)
+        self._blocks = _blocks(self.num_envs, self.num_workers)
         if self.num_workers == 1:
             self._buffer = bytearray(state_nbytes(self._layout))
-            self.state: StateArrays = state_arrays(self._buffer, self._layout)
-            self._group = WorldGroup(scene, self._urdf, object_indices, self.state)
-            engine_layout = self._group.worlds[0].layout
         else:
             self._buffer = mp.RawArray("b", state_nbytes(self._layout))
-            self.state = state_arrays(self._buffer, self._layout)
-            self._pool = WorkerPool(scene, self._urdf, object_indices, _blocks(self.num_envs, self.num_workers),
-                                    self._buffer, self._layout, start_method)
-            engine_layout = self._pool.call("layout", {0: ()})[0]
-        self._engine_layout = engine_layout
+        self.state: StateArrays = state_arrays(self._buffer, self._layout)
+        if self.num_workers > 1:
+            # Blocks 1.. go to worker processes, started first (forked while this process is still lean);
+            # block 0 is built and stepped here, while they build and step theirs.
+            self._pool = WorkerPool(scene, self._urdf, object_indices, self._blocks[1:], self._buffer, self._layout,
+                                    start_method, wait=False)
+        try:
+            start, stop = self._blocks[0]
+            self._group = WorldGroup(scene, self._urdf, object_indices[start:stop], self.state.rows(start, stop))
+            if self._pool is not None:
+                self._pool.wait_ready()
+        except BaseException:
+            self.close()
+            raise
+        self._engine_layout = self._group.worlds[0].layout
         self._tracked = {robot.hand.palm.link} if robot is not None else set()
 
     # ---------------------------------------------------------- dispatch
     def _call(self, method: str, env_ids: np.ndarray | None, *arrays):
-        """Run WorldGroup.method on the worlds `env_ids` (None: all), arrays split along the world axis."""
-        if self._group is not None:
-            head = () if env_ids is None else (env_ids,)
-            return getattr(self._group, method)(*head, *arrays)
+        """Run WorldGroup.method on the worlds `env_ids` (None: all), arrays split along the world axis.
+
+        With workers, every block's share is sent first; block 0's is run here meanwhile; then the
+        workers' replies are collected (all of them, so the pipes stay in step even after an error).
+        """
         requests = {}
-        for i, (start, stop) in enumerate(self._pool.blocks):
+        for i, (start, stop) in enumerate(self._blocks):
             if env_ids is None:
                 requests[i] = tuple(a[start:stop] for a in arrays)
             else:
                 sel = np.flatnonzero((env_ids >= start) & (env_ids < stop))
                 if len(sel):
                     requests[i] = (env_ids[sel] - start,) + tuple(a[sel] for a in arrays)
-        return self._pool.call(method, requests)
+        remote = {i - 1: args for i, args in requests.items() if i > 0}
+        if remote:
+            self._pool.send(method, remote)
+        try:
+            if 0 in requests:
+                getattr(self._group, method)(*requests[0])
+        finally:
+            if remote:
+                self._pool.collect(remote)
 
     def _ids(self, env_ids) -> np.ndarray:
         ids = np.asarray(env_ids)
@@ -197,10 +218,13 @@ class PybulletBackend(Backend):
             raise KeyError(f"link_pose: {link!r} is not a robot link; links: {sorted(links)}")
         idx = links[link]
         if link not in self._tracked:
-            if self._group is not None:
+            if self._pool is not None:
+                self._pool.send("track", {i: (idx,) for i in range(len(self._pool.blocks))})
+            try:
                 self._group.track(idx)
-            else:
-                self._pool.call("track", {i: (idx,) for i in range(len(self._pool.blocks))})
+            finally:
+                if self._pool is not None:
+                    self._pool.collect(range(len(self._pool.blocks)))
             self._tracked.add(link)
         return self.state.links[:, idx + 1].copy()
 
@@ -211,11 +235,11 @@ class PybulletBackend(Backend):
         w = int(env_id)
         if not 0 <= w < self.num_envs:
             raise IndexError(f"contacts: env_id {env_id} not in [0, {self.num_envs})")
-        if self._group is not None:
-            return self._group.contacts(w)
-        for i, (start, stop) in enumerate(self._pool.blocks):
+        for i, (start, stop) in enumerate(self._blocks):
             if start <= w < stop:
-                return self._pool.call("contacts", {i: (w - start,)})[i]
+                if i == 0:
+                    return self._group.contacts(w - start)
+                return self._pool.call("contacts", {i - 1: (w - start,)})[i - 1]
         raise AssertionError("unreachable")
 
     def faults(self) -> np.ndarray:

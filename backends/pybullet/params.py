@@ -93,7 +93,7 @@ def engine_parameters(dt: float, solver_iterations: int) -> dict:
         raise ValueError(f"PhysicsSpec.dt: expected > 0, got {dt}")
     if int(solver_iterations) < 1:
         raise ValueError(f"PhysicsSpec.solver_iterations: expected >= 1, got {solver_iterations}")
-    out = dict(
+    return dict(
         fixedTimeStep=float(dt),
         numSubSteps=0,
         numSolverIterations=PGS_SWEEPS_PER_ITERATION * int(solver_iterations),
@@ -101,6 +101,3 @@ def engine_parameters(dt: float, solver_iterations: int) -> dict:
         enableConeFriction=1,
         deterministicOverlappingPairs=1,
     )
-    import os, json  # EXPERIMENT
-    out.update(json.loads(os.environ.get("BGR_PB_EXTRA", '{}')))
-    return out

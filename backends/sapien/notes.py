@@ -18,7 +18,8 @@ def engine_notes(scene: SceneSpec) -> list[str]:
     notes = [
         "contacts are PhysX hard contacts (TGS solver, "
         f"{scene.physics.solver_iterations} position iterations, 1 velocity iteration); "
-        f"PhysicsSpec.mujoco_cone={scene.physics.mujoco_cone!r} and mujoco_impratio have no PhysX counterpart",
+        f"PhysicsSpec.mujoco_cone={scene.physics.mujoco_cone!r}, mujoco_impratio and mujoco_contact_solref/solimp "
+        "have no PhysX counterpart",
     ]
     if scene.physics.restitution > 0:
         notes.append(f"restitution {scene.physics.restitution} acts only above PhysX's bounce threshold (2 m/s "

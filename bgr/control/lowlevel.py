@@ -21,7 +21,7 @@ from bgr.control.velocity_field import integrate_command
 from bgr.geometry import mat_to_pose
 from bgr.kinematics import SerialChain
 
-_ERROR_SOURCES = ("measured", "command")
+_ERROR_SOURCES = ("command", "measured")
 
 
 @dataclass(frozen=True)
@@ -31,9 +31,13 @@ class LowLevelConfig:
     dt: physics step (s); nstep: physics steps per policy step (the paper: 4 ms, 21 steps).
     max_linear (m/s), max_angular (rad/s): palm twist bounds; linear_slowdown (m), angular_slowdown
     (rad): distances within which the twist shrinks linearly to zero. damping: DLS lambda.
-    error_source: "measured" computes the palm error and Jacobian at the measured arm q (closes
-    the loop on the real palm); "command" at the previous arm command (pure feed-forward, cannot
-    wind up when the arm is blocked).
+    error_source: "command" (default) computes the palm error and Jacobian at the previous arm
+    command: the command walks to the target's IK solution and stops there, so while the arm is
+    blocked (hand on the object or the table) its lead over the measured q stays the target's
+    depth, whatever the time blocked. "measured" computes them at the measured arm q (closes the
+    loop on the real palm) but, integrated from the previous command, winds up while the arm is
+    blocked: the lead grows by the bounded IK rate every step until the servo saturates
+    (docs/engines.md, "Scripted baseline").
     """
 
     dt: float = 0.004
@@ -43,7 +47,7 @@ class LowLevelConfig:
     linear_slowdown: float = 0.05
     angular_slowdown: float = 0.3
     damping: float = 0.05
-    error_source: str = "measured"
+    error_source: str = "command"
 
     def __post_init__(self) -> None:
         for name in ("dt", "max_linear", "max_angular", "linear_slowdown", "angular_slowdown"):

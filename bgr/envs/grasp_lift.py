@@ -45,6 +45,23 @@ def yaw_quat(yaw: np.ndarray) -> np.ndarray:
     return np.stack([np.cos(yaw / 2), np.zeros_like(yaw), np.zeros_like(yaw), np.sin(yaw / 2)], axis=-1)
 
 
+def _arrays_of(obj) -> dict[str, np.ndarray]:
+    """Copies of the numpy-array attributes of obj (the mutable per-world state of controllers and modules)."""
+    return {k: v.copy() for k, v in vars(obj).items() if isinstance(v, np.ndarray)}
+
+
+def _load_arrays(obj, state: dict, name: str) -> None:
+    """Write arrays back onto obj's attributes, checking that names and shapes match."""
+    current = _arrays_of(obj)
+    if set(state) != set(current):
+        raise ValueError(f"set_state({name}): expected arrays {sorted(current)}, got {sorted(state)}")
+    for k, v in state.items():
+        v = np.asarray(v, dtype=current[k].dtype)
+        if v.shape != current[k].shape:
+            raise ValueError(f"set_state({name}.{k}): expected shape {current[k].shape}, got {v.shape}")
+        setattr(obj, k, v.copy())
+
+
 @dataclass
 class EpisodeState:
     """Per-world quantities fixed at reset: the object estimate, the lift goal, the rest height."""
@@ -75,7 +92,7 @@ class GraspLiftEnv(EnvBase):
         config: GraspLiftConfig = GraspLiftConfig(),
         arm: ArmModule | str = "training",
         lift_delay: float = 5.0,
-        synergy: SynergyBasis | None = None,
+        synergy: SynergyBasis | str | None = "robot",
         seed: int = 0,
         num_threads: int = 0,
         asset_dir=None,
@@ -101,7 +118,9 @@ class GraspLiftEnv(EnvBase):
         self._episodes_started = 0
         hand = self.robot.hand
         self.n_hand = hand.group.dof
-        self.synergy = synergy
+        if isinstance(synergy, str) and synergy != "robot":
+            raise ValueError(f"synergy: expected a SynergyBasis, 'robot' (the robot YAML's hand.synergy) or None, got {synergy!r}")
+        self.synergy = hand.synergy if isinstance(synergy, str) else synergy   # None: no Eq. 1 prior
         self.policy_dt = config.policy_dt(self.scene)
         self.max_steps = config.max_policy_steps(self.scene)
         self.table_z = float(self.scene.table.top_center[2])
@@ -166,6 +185,28 @@ class GraspLiftEnv(EnvBase):
             truncated=Binary(n=1, shape=(*b, 1), dtype=torch.bool),
             shape=b,
         )
+
+    def observation_scale(self, key: str) -> tuple[torch.Tensor, torch.Tensor]:
+        """(offset, scale) that map observation `key` to roughly [-1, 1]: nominal ranges, not statistics.
+
+        Contact flags as they are; the object in the palm frame over 0.1 m; hand joints about the
+        middle of their range over half the range; object world position about the spawn box centre
+        over 0.2 m, velocity over 0.5 m/s (rad/s); q - q_cmd over 0.2 rad.
+        """
+        hand, L, H = self.robot.hand.group, len(self.robot.hand.contact_links), self.cfg.history
+        mid, half = (hand.upper + hand.lower) / 2, np.maximum((hand.upper - hand.lower) / 2, 1e-3)
+        spawn = [np.mean(self.cfg.spawn_x), np.mean(self.cfg.spawn_y), self.table_z + 0.1]
+        teacher = (np.concatenate([np.zeros(L + 3), mid]), np.concatenate([np.ones(L), np.full(3, 0.1), half]))
+        parts = {
+            "observation": teacher,
+            "critic_observation": (np.concatenate([teacher[0], spawn, np.zeros(6)]),
+                                   np.concatenate([teacher[1], np.full(3, 0.2), np.full(6, 0.5)])),
+            "student_observation": (np.concatenate([np.tile(mid, H), np.zeros(H * len(mid))]),
+                                    np.concatenate([np.tile(half, H), np.full(H * len(mid), 0.2)])),
+        }
+        if key not in parts:
+            raise KeyError(f"observation_scale: unknown key {key!r}; expected one of {sorted(parts)}")
+        return tuple(torch.as_tensor(a, dtype=torch.float32) for a in parts[key])
 
     # ------------------------------------------------------------------ seeding
     def _set_seed(self, seed: int | None) -> None:
@@ -323,6 +364,26 @@ class GraspLiftEnv(EnvBase):
             batch_size=[N],
             device=self.device,
         )
+
+    # ------------------------------------------------------------------ exact resume
+    def get_state(self) -> dict:
+        """Everything that determines the env's future: backend, controller, arm, history, episode, RNG."""
+        return {"backend": self.backend.get_state(), "controller": _arrays_of(self.controller),
+                "arm": _arrays_of(self.arm), "history": _arrays_of(self.history),
+                "episode": _arrays_of(self.episode), "last": {k: v.copy() for k, v in self.last.items()},
+                "object_index": self.object_index.copy(), "rng": self._rng.bit_generator.state,
+                "episodes_started": self._episodes_started}
+
+    def set_state(self, state: dict) -> None:
+        """Restore a `get_state` snapshot taken from an env of the same robot, objects and num_envs."""
+        self.backend.set_state(state["backend"])
+        for name in ("controller", "arm", "history", "episode"):
+            _load_arrays(getattr(self, name), state[name], name)
+        self.object_index[:] = np.asarray(state["object_index"], dtype=np.int64)
+        for k in self.last:
+            self.last[k] = np.asarray(state["last"][k], dtype=self.last[k].dtype).copy()
+        self._rng.bit_generator.state = state["rng"]
+        self._episodes_started = int(state["episodes_started"])
 
     def close(self, *, raise_if_closed: bool = True) -> None:
         self.backend.close()

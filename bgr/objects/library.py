@@ -147,6 +147,16 @@ def default_objects() -> tuple[ObjectSpec, ...]:
     return tuple(replace(o, mass=float(np.clip(DENSITY * object_volume(o), *MASS_RANGE))) for o in specs)
 
 
+OBJECT_SETS = {"default": default_objects}
+
+
+def object_set(name: str) -> tuple[ObjectSpec, ...]:
+    """A built-in object set by name (`--objects NAME`)."""
+    if name not in OBJECT_SETS:
+        raise ValueError(f"--objects: unknown object set {name!r}; built-in sets: {', '.join(sorted(OBJECT_SETS))}")
+    return OBJECT_SETS[name]()
+
+
 # ------------------------------------------------------------------ randomisation
 @dataclass(frozen=True)
 class ObjectRandomization:

@@ -18,6 +18,7 @@ from typing import Any, Sequence
 import numpy as np
 import yaml
 
+from bgr.control.synergy import SynergyBasis
 from bgr.robot.spec import (
     DescriptionPart,
     FrameSpec,
@@ -311,7 +312,7 @@ def load_robot(path_or_name: str | os.PathLike, asset_dir: str | os.PathLike | N
     if not np.any(weights > 0):
         raise r.error("hand.contact_links", "at least one weight must be > 0")
     synergy = hand_raw.get("synergy")
-    synergy_file = None if synergy is None else _check_synergy(r, synergy, hand_group.dof)
+    synergy_file, synergy_basis = (None, None) if synergy is None else _read_synergy(r, synergy, hand_group)
 
     hand = HandSpec(
         group=hand_group,
@@ -323,6 +324,7 @@ def load_robot(path_or_name: str | os.PathLike, asset_dir: str | os.PathLike | N
         pregrasp=pregrasp,
         synergy_file=synergy_file,
         close=close,
+        synergy=synergy_basis,
     )
     exclude = _read_exclude(r, top.get("collision_exclude") or [], model)
     return RobotSpec(name=name, source=file, description=parts, arm=arm, hand=hand, arm_home=arm_home,
@@ -459,17 +461,19 @@ def _posture(r: _Reader, value: Any, field: str, group: JointGroupSpec) -> np.nd
     return _frozen(q)
 
 
-def _check_synergy(r: _Reader, value: Any, n: int) -> Path:
+def _read_synergy(r: _Reader, value: Any, group: JointGroupSpec) -> tuple[Path, SynergyBasis]:
+    """The hand.synergy file and its basis: n = the hand's joints, joint names (if stored) in hand order."""
     path = r.file_path(value, "hand.synergy")
+    n = group.dof
     try:
-        with np.load(path, allow_pickle=False) as data:
-            if "mean" not in data or "basis" not in data:
-                raise r.error("hand.synergy", f"{path.name} needs arrays 'mean' (n,) and 'basis' (k, n); "
-                                              f"has {sorted(data.files)}")
-            mean, basis = data["mean"], data["basis"]
+        basis = SynergyBasis.from_npz(path)
     except (OSError, ValueError) as e:
-        raise r.error("hand.synergy", f"cannot read {path} as .npz ({e})") from None
-    if mean.shape != (n,) or basis.ndim != 2 or basis.shape[1] != n or basis.shape[0] < 1:
+        raise r.error("hand.synergy", f"cannot read {path} as a synergy basis ({e}); expected arrays "
+                                      f"mean ({n},) and basis (k, {n}) for {n} hand joints") from None
+    if basis.dof != n:
         raise r.error("hand.synergy", f"expected mean ({n},) and basis (k, {n}) for {n} hand joints, "
-                                      f"got {mean.shape} and {basis.shape}")
-    return path
+                                      f"got {basis.mean.shape} and {basis.basis.shape}")
+    if basis.joints is not None and basis.joints != group.joints:
+        raise r.error("hand.synergy", f"{path.name} was fitted for joints {list(basis.joints)}; "
+                                      f"expected hand.joints {list(group.joints)}")
+    return path, basis

@@ -8,8 +8,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from bgr.control.synergy import SynergyBasis
 
 
 class RobotSpecError(ValueError):
@@ -70,6 +74,7 @@ class HandSpec:
     pregrasp: np.ndarray                  # splayed posture held while g_t = 0, rad
     synergy_file: Path | None = None      # .npz with `mean` (n,) and `basis` (k, n)
     close: np.ndarray | None = None       # closed posture of the scripted-closure baseline, rad
+    synergy: "SynergyBasis | None" = None  # the basis read from synergy_file (Eq. 1 prior), hand joint order
 
 
 @dataclass(frozen=True)

@@ -18,8 +18,8 @@ import pytest
 
 from bgr.backends import available_backends, make_backend
 
-# Engines whose joints have a reflected rotor inertia (armature). PyBullet has none (docs/engines.md):
-# its expected joint inertia is the links' alone.
+# Engines whose joints have a reflected rotor inertia (armature). Bullet has none, but the PyBullet
+# backend's servo emulates it (its joints follow MuJoCo's armature-loaded implicit step; docs/engines.md).
 HAS_ARMATURE = {"mujoco": True, "sapien": True, "pybullet": True}
 
 

@@ -1,0 +1,1 @@
+"""Learning: the privileged PPO teacher, the DAgger-distilled blind student, runs and checkpoints."""

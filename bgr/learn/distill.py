@@ -1,0 +1,166 @@
+"""`bgr distill`: DAgger distillation of a trained teacher into the blind student, as a resumable run.
+
+Same run-folder conventions as `bgr train` (bgr.learn.run): config.json, metrics.csv, tb/,
+checkpoint.pt (kind "student-run", exact resume) and policy.pt (kind "student": the StudentNet
+weights, its sizes and the sha256 of the teacher file it was distilled from).
+"""
+
+from __future__ import annotations
+
+import platform
+import time
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+
+import torch
+
+from bgr.envs.grasp_lift import GraspLiftEnv
+from bgr.learn.checkpoint import (
+    CheckpointError,
+    file_sha256,
+    load_checkpoint,
+    save_checkpoint,
+)
+from bgr.learn.dagger import DAggerConfig, DAggerTrainer
+from bgr.learn.policies import load_teacher
+from bgr.learn.ppo import synergy_state
+from bgr.tasks.grasp_lift import GraspLiftConfig
+from bgr.learn.run import (
+    MetricsLog,
+    Progress,
+    Stopwatch,
+    parse_budget,
+    read_config,
+    write_config,
+)
+from bgr.objects.library import object_set
+from bgr.robot.loader import load_robot
+
+
+@dataclass(frozen=True)
+class StudentRunConfig:
+    """What a distillation run is: the teacher file, engine, robot, objects, batch, seed, budget, DAgger settings."""
+
+    teacher: str = ""                  # teacher policy file (RUN/policy.pt of `bgr train`), absolute
+    teacher_sha256: str = ""           # its hash when the run started (checked again at resume)
+    backend: str = "mujoco"
+    robot: str = "default"
+    asset_dir: str | None = None
+    objects: str = "default"
+    num_envs: int = 64
+    seed: int = 0
+    threads: int = 0                   # physics threads (0: all cores)
+    torch_threads: int = 0             # learner threads (0: torch's default)
+    budget: str = "1h"
+    checkpoint_minutes: float = 5.0
+    dagger: DAggerConfig = field(default_factory=DAggerConfig)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> StudentRunConfig:
+        dag = {k: tuple(v) if isinstance(v, list) else v for k, v in d["dagger"].items()}
+        return cls(**{**{k: v for k, v in d.items() if not k.startswith("_")}, "dagger": DAggerConfig(**dag)})
+
+
+def build_distiller(cfg: StudentRunConfig) -> DAggerTrainer:
+    """Seeded env, loaded teacher (refused if made for another robot) and DAgger trainer of a run configuration."""
+    if not cfg.teacher:
+        raise ValueError("--teacher: the teacher policy file (RUN/policy.pt of `bgr train`) is required")
+    torch.manual_seed(cfg.seed)
+    if cfg.torch_threads:
+        torch.set_num_threads(cfg.torch_threads)
+    robot = load_robot(cfg.robot, asset_dir=cfg.asset_dir)
+    teacher = load_teacher(cfg.teacher, robot)
+    env = GraspLiftEnv(cfg.backend, robot, object_set(cfg.objects), num_envs=cfg.num_envs, arm="training",
+                       seed=cfg.seed, num_threads=cfg.threads, synergy=teacher.synergy,
+                       config=replace(GraspLiftConfig(), beta=teacher.beta))   # the teacher's action space
+    env.set_seed(cfg.seed)
+    return DAggerTrainer(env, teacher, cfg.dagger, seed=cfg.seed)
+
+
+def student_policy_payload(trainer: DAggerTrainer, cfg: StudentRunConfig) -> dict:
+    """What inference needs: student weights and sizes, the teacher's hash, and the run it came from."""
+    s = trainer.student
+    return {"student": s.state_dict(), "obs_dim": int(s.normalize.offset.shape[0]),
+            "action_dim": int(trainer.base_env.action_spec.shape[-1]), "cells": list(cfg.dagger.cells),
+            "synergy": synergy_state(trainer.base_env.synergy), "beta": trainer.base_env.cfg.beta,
+            "teacher": cfg.teacher, "teacher_sha256": cfg.teacher_sha256, "frames": trainer.frames,
+            "iterations": trainer.iterations, "run_config": asdict(cfg)}
+
+
+def distill_student(cfg: StudentRunConfig | None, out: Path | None = None, resume: Path | None = None,
+                    log_every: int = 1) -> Path:
+    """Run (or resume) DAgger until the budget is spent; returns the run folder."""
+    if resume is not None:
+        folder = Path(resume)
+        cfg = StudentRunConfig.from_dict(read_config(folder))
+        if not Path(cfg.teacher).is_file():
+            raise FileNotFoundError(f"--resume {folder}: the run's teacher {cfg.teacher} is gone")
+        if file_sha256(cfg.teacher) != cfg.teacher_sha256:
+            raise CheckpointError(f"--resume {folder}: the teacher file {cfg.teacher} changed since the run started "
+                                  f"(sha256 {cfg.teacher_sha256[:12]} then, {file_sha256(cfg.teacher)[:12]} now)")
+    else:
+        if cfg is None or not cfg.teacher:
+            raise ValueError("bgr distill: --teacher PATH (a RUN/policy.pt of `bgr train`) or --resume RUN is required")
+        if not Path(cfg.teacher).is_file():
+            raise FileNotFoundError(f"--teacher {cfg.teacher}: no such file")
+        cfg = replace(cfg, teacher=str(Path(cfg.teacher).resolve()), teacher_sha256=file_sha256(cfg.teacher))
+        folder = Path(out) if out is not None else Path("runs") / time.strftime("student-%Y%m%d-%H%M%S")
+        if (folder / "checkpoint.pt").exists():
+            raise FileExistsError(f"{folder} already holds a run; pass --resume {folder} to continue it")
+    frames_budget, seconds_budget = parse_budget(cfg.budget)
+    trainer = build_distiller(cfg)          # fails here, before any folder is written, on a wrong teacher
+    if resume is None:
+        folder.mkdir(parents=True, exist_ok=True)
+        write_config(folder, {**asdict(cfg), "_host": {"platform": platform.platform(), "torch": torch.__version__}})
+    robot = trainer.base_env.robot
+    stored_s = 0.0
+    if resume is not None and (folder / "checkpoint.pt").is_file():
+        state = load_checkpoint(folder / "checkpoint.pt", kind="student-run", robot=robot)
+        trainer.load_state_dict(state["trainer"])
+        stored_s = float(state["wall_s"])
+    log = MetricsLog(folder, resume_iteration=trainer.iterations if resume is not None else None)
+    clock, progress = Stopwatch(stored_s), Progress(frames_budget, seconds_budget)
+    frames0 = trainer.frames
+    last_ckpt = time.perf_counter()
+    progress.print(f"student run {folder}: {cfg.backend}, robot {robot.name}, {cfg.num_envs} worlds, teacher "
+                   f"{cfg.teacher} ({cfg.teacher_sha256[:12]}), budget {cfg.budget}"
+                   + (f", resumed at iteration {trainer.iterations}" if stored_s else ""))
+
+    def checkpoint() -> None:
+        save_checkpoint(folder / "checkpoint.pt", {"trainer": trainer.state_dict(), "wall_s": clock.total()},
+                        kind="student-run", robot=robot)
+        save_checkpoint(folder / "policy.pt", student_policy_payload(trainer, cfg), kind="student", robot=robot)
+        log.flush()
+
+    try:
+        while not progress.done(trainer.frames, clock.total()):
+            metrics = trainer.iteration()
+            metrics.update(frames=trainer.frames, wall_s=clock.total())
+            log.log(trainer.iterations, metrics)
+            if trainer.iterations % log_every == 0:
+                progress.print(progress.line(trainer.iterations, trainer.frames, clock.total(),
+                                             trainer.frames - frames0, clock.session(), metrics)
+                               + f" | beta {metrics['beta']:.2f} | train mse {metrics['train_mse']:.4f}"
+                               + f" | held-out mse {metrics['holdout_mse']:.4f}")
+            if time.perf_counter() - last_ckpt > 60 * cfg.checkpoint_minutes:
+                checkpoint()
+                last_ckpt = time.perf_counter()
+        checkpoint()
+    finally:
+        log.close()
+        trainer.base_env.close()
+    return folder
+
+
+def config_from_args(args) -> StudentRunConfig:
+    """StudentRunConfig from `bgr distill` flags (DAgger settings stay at their defaults unless given)."""
+    dagger = DAggerConfig()
+    overrides = {k: getattr(args, k) for k in ("steps_per_env", "lr", "beta_iterations", "buffer_size", "updates",
+                                               "batch_size") if getattr(args, k, None) is not None}
+    if overrides:
+        dagger = replace(dagger, **overrides)
+    return StudentRunConfig(teacher="" if args.teacher is None else str(args.teacher), backend=args.backend,
+                            robot=args.robot, asset_dir=None if args.asset_dir is None else str(args.asset_dir),
+                            objects=args.objects, num_envs=args.num_envs, seed=args.seed, threads=args.threads,
+                            torch_threads=args.torch_threads, budget=args.budget,
+                            checkpoint_minutes=args.checkpoint_minutes, dagger=dagger)

@@ -1,0 +1,102 @@
+"""Policy and value networks of the paper (Sec. III-C), as TorchRL modules.
+
+Teacher actor: normalise -> 1-layer GRU (256) -> MLP (256, 128, 64, ELU) -> Gaussian over the n
+joint targets and the score, squashed to [-1, 1] by tanh (the env maps the score to [0, 1]).
+Critic: the same trunk on the critic observation (teacher observation plus object world pose
+and velocity). Student: MLP (256, 128, 64, ELU) on H frames of q and q - q_cmd, deterministic.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+from tensordict.nn import TensorDictModule, TensorDictSequential
+from torch import nn
+from torchrl.modules import MLP, GRUModule, ProbabilisticActor, TanhNormal
+
+
+@dataclass(frozen=True)
+class NetworkConfig:
+    """Sizes of the teacher and student networks (defaults: the paper's)."""
+
+    gru_hidden: int = 256
+    mlp: tuple[int, ...] = (256, 128, 64)
+    init_std: float = 0.4          # initial exploration std of the pre-tanh Gaussian
+    init_score: float = -0.3       # initial mean raw score: score 0.35, lifts on ~10 % of steps while exploring
+
+
+class Normalize(nn.Module):
+    """(x - offset) / scale with fixed buffers: the env's nominal observation ranges, saved with the weights."""
+
+    def __init__(self, offset: torch.Tensor, scale: torch.Tensor):
+        super().__init__()
+        self.register_buffer("offset", torch.as_tensor(offset, dtype=torch.float32).clone())
+        self.register_buffer("scale", torch.as_tensor(scale, dtype=torch.float32).clone())
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return (x - self.offset) / self.scale
+
+
+class GaussianHead(nn.Module):
+    """MLP features -> (loc, scale) with a learned, state-independent log-std per action."""
+
+    def __init__(self, in_features: int, cells: tuple[int, ...], action_dim: int, init_std: float,
+                 score_bias: float | None):
+        super().__init__()
+        self.mlp = MLP(in_features=in_features, out_features=action_dim, num_cells=list(cells),
+                       activation_class=nn.ELU)
+        last = self.mlp[-1]
+        nn.init.orthogonal_(last.weight, gain=0.01)    # start near the mean action: small, even exploration
+        nn.init.zeros_(last.bias)
+        if score_bias is not None:
+            with torch.no_grad():
+                last.bias[-1] = score_bias
+        self.log_std = nn.Parameter(torch.full((action_dim,), math.log(init_std)))
+
+    def forward(self, features: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        loc = self.mlp(features)
+        return loc, self.log_std.exp().expand_as(loc)
+
+
+def _trunk(obs_key: str, hidden_key: str, feature_key: str, obs_dim: int, hidden: int,
+           offset: torch.Tensor, scale: torch.Tensor) -> tuple[TensorDictSequential, GRUModule]:
+    norm = TensorDictModule(Normalize(offset, scale), in_keys=[obs_key], out_keys=[f"_{feature_key}_in"])
+    gru = GRUModule(input_size=obs_dim, hidden_size=hidden,
+                    in_keys=[f"_{feature_key}_in", hidden_key, "is_init"],
+                    out_keys=[feature_key, ("next", hidden_key)])
+    return TensorDictSequential(norm, gru), gru
+
+
+def make_teacher(obs_dim: int, critic_dim: int, action_dim: int, obs_scale, critic_scale,
+                 config: NetworkConfig = NetworkConfig()):
+    """The recurrent teacher actor and asymmetric critic. Returns (actor, critic, [actor GRU, critic GRU]).
+
+    obs_scale / critic_scale: (offset, scale) tensors of the env's observations (GraspLiftEnv.observation_scale).
+    Hidden states live under "actor_h" / "critic_h"; "is_init" marks episode starts (InitTracker).
+    """
+    trunk, actor_gru = _trunk("observation", "actor_h", "actor_features", obs_dim, config.gru_hidden, *obs_scale)
+    head = TensorDictModule(GaussianHead(config.gru_hidden, config.mlp, action_dim, config.init_std, config.init_score),
+                            in_keys=["actor_features"], out_keys=["loc", "scale"])
+    actor = ProbabilisticActor(TensorDictSequential(trunk, head), in_keys=["loc", "scale"], out_keys=["action"],
+                               distribution_class=TanhNormal, distribution_kwargs={"low": -1.0, "high": 1.0},
+                               return_log_prob=True)
+    ctrunk, critic_gru = _trunk("critic_observation", "critic_h", "critic_features", critic_dim,
+                                config.gru_hidden, *critic_scale)
+    value = MLP(in_features=config.gru_hidden, out_features=1, num_cells=list(config.mlp), activation_class=nn.ELU)
+    critic = TensorDictSequential(ctrunk, TensorDictModule(value, in_keys=["critic_features"],
+                                                           out_keys=["state_value"]))
+    return actor, critic, [actor_gru, critic_gru]
+
+
+class StudentNet(nn.Module):
+    """Blind student: normalised H-frame proprioceptive history -> action in [-1, 1] (tanh of the MLP output)."""
+
+    def __init__(self, obs_dim: int, action_dim: int, offset, scale, cells: tuple[int, ...] = (256, 128, 64)):
+        super().__init__()
+        self.normalize = Normalize(offset, scale)
+        self.mlp = MLP(in_features=obs_dim, out_features=action_dim, num_cells=list(cells), activation_class=nn.ELU)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return torch.tanh(self.mlp(self.normalize(obs)))

@@ -1,0 +1,161 @@
+"""PPO for the recurrent teacher (clipped objective, GAE), readable top to bottom.
+
+One iteration: collect T steps in every world with the current policy (both cores step physics);
+compute values of every next observation from the critic's stored hidden states (exact one-step
+bootstraps, also across truncations) and GAE; then `epochs` passes of clipped PPO over minibatches
+of whole env sequences [B, T] with the GRUs in recurrent mode (both cores run the learner).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+import torch
+from tensordict import TensorDictBase
+from torchrl.envs import Compose, InitTracker, TransformedEnv
+from torchrl.modules import set_recurrent_mode
+from torchrl.objectives import ClipPPOLoss
+from torchrl.objectives.value.functional import generalized_advantage_estimate
+
+from bgr.control.synergy import SynergyBasis
+from bgr.envs.grasp_lift import GraspLiftEnv
+from bgr.learn.models import NetworkConfig, make_teacher
+from bgr.learn.rollout import Rollout
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    """PPO hyper-parameters of the teacher."""
+
+    steps_per_env: int = 32            # T: transitions per world per iteration
+    epochs: int = 4
+    minibatches: int = 2               # of whole env sequences
+    lr: float = 3e-4
+    gamma: float = 0.99
+    lmbda: float = 0.95
+    clip_epsilon: float = 0.2
+    entropy_coeff: float = 1e-3
+    critic_coeff: float = 0.5
+    max_grad_norm: float = 1.0
+    network: NetworkConfig = field(default_factory=NetworkConfig)
+
+    def __post_init__(self) -> None:
+        for name in ("steps_per_env", "epochs", "minibatches"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"PPOConfig.{name}: expected a positive integer, got {getattr(self, name)}")
+        if not 0 < self.gamma <= 1 or not 0 <= self.lmbda <= 1:
+            raise ValueError(f"PPOConfig: need 0 < gamma <= 1 and 0 <= lmbda <= 1, got {self.gamma}, {self.lmbda}")
+
+
+def synergy_state(basis: SynergyBasis | None) -> dict | None:
+    """The synergy prior an action space was trained with, stored with the weights (the file may change later)."""
+    return None if basis is None else {"mean": basis.mean, "basis": basis.basis}
+
+
+def synergy_from_state(state: dict | None) -> SynergyBasis | None:
+    return None if state is None else SynergyBasis(np.asarray(state["mean"]), np.asarray(state["basis"]))
+
+
+def teacher_env(env: GraspLiftEnv, grus) -> TransformedEnv:
+    """The env with episode-start flags and zero hidden states for the GRUs at every reset."""
+    return TransformedEnv(env, Compose(InitTracker(), *(g.make_tensordict_primer() for g in grus)))
+
+
+class PPOTrainer:
+    """The teacher's actor, critic, optimiser and collector; `iteration()` runs one collect + update."""
+
+    def __init__(self, env: GraspLiftEnv, config: PPOConfig = PPOConfig()):
+        self.config = config
+        self.base_env = env
+        obs_dim = env.observation_spec["observation"].shape[-1]
+        critic_dim = env.observation_spec["critic_observation"].shape[-1]
+        act_dim = env.action_spec.shape[-1]
+        self.actor, self.critic, grus = make_teacher(obs_dim, critic_dim, act_dim, env.observation_scale("observation"),
+                                                     env.observation_scale("critic_observation"), config.network)
+        self.env = teacher_env(env, grus)
+        self.rollout = Rollout(self.env, self._act, config.steps_per_env)
+        self.loss = ClipPPOLoss(self.actor, self.critic, clip_epsilon=config.clip_epsilon,
+                                entropy_coeff=config.entropy_coeff, critic_coeff=config.critic_coeff,
+                                loss_critic_type="l2", normalize_advantage=True)
+        self.params = list(self.actor.parameters()) + list(self.critic.parameters())
+        self.optim = torch.optim.Adam(self.params, lr=config.lr)
+        self.iterations = 0
+        self.frames = 0
+
+    def _act(self, td: TensorDictBase) -> TensorDictBase:
+        return self.critic(self.actor(td))
+
+    # ------------------------------------------------------------ advantages
+    @torch.no_grad()
+    def advantages(self, batch: TensorDictBase) -> None:
+        """Write "advantage" and "value_target" into batch [N, T] (values from the collection pass)."""
+        nxt = batch["next"].exclude("critic_h").clone(False)
+        nxt["critic_h"] = batch["next", "critic_h"]          # the critic's state after step t
+        nxt["is_init"] = torch.zeros_like(batch["is_init"])  # a step from that state, not a restart
+        flat = nxt.reshape(-1)
+        self.critic(flat)
+        next_value = flat["state_value"].reshape(batch.shape + (1,))
+        adv, target = generalized_advantage_estimate(
+            self.config.gamma, self.config.lmbda, batch["state_value"], next_value, batch["next", "reward"],
+            batch["next", "done"], batch["next", "terminated"], time_dim=batch.ndim - 1)
+        batch["advantage"], batch["value_target"] = adv, target
+
+    # ------------------------------------------------------------ update
+    def update(self, batch: TensorDictBase) -> dict[str, float]:
+        """`epochs` passes of clipped PPO over minibatches of whole sequences; mean losses."""
+        cfg = self.config
+        n = batch.shape[0]
+        per = max(1, n // cfg.minibatches)
+        logs: dict[str, list[float]] = {}
+        with set_recurrent_mode(True):
+            for _ in range(cfg.epochs):
+                perm = torch.randperm(n)
+                for k in range(0, n - per + 1, per):
+                    mb = batch[perm[k:k + per]]
+                    out = self.loss(mb)
+                    total = out["loss_objective"] + out["loss_critic"] + out.get("loss_entropy", 0.0)
+                    self.optim.zero_grad(set_to_none=True)
+                    total.backward()
+                    grad = torch.nn.utils.clip_grad_norm_(self.params, cfg.max_grad_norm)
+                    self.optim.step()
+                    for key in ("loss_objective", "loss_critic", "loss_entropy", "entropy", "clip_fraction", "kl_approx"):
+                        if key in out.keys():
+                            logs.setdefault(key, []).append(float(out[key].detach().mean()))
+                    logs.setdefault("grad_norm", []).append(float(grad))
+        return {k: float(np.mean(v)) for k, v in logs.items()}
+
+    def iteration(self) -> dict[str, float]:
+        """Collect one batch, update, and return the iteration's metrics (timings in seconds)."""
+        t0 = time.perf_counter()
+        batch = self.rollout.collect()
+        t1 = time.perf_counter()
+        self.advantages(batch)
+        metrics = self.update(batch)
+        t2 = time.perf_counter()
+        self.iterations += 1
+        self.frames += batch.numel()
+        metrics.update(collect_s=t1 - t0, learn_s=t2 - t1, env_steps_per_s=batch.numel() / (t1 - t0),
+                       std=float(self.actor.module[0][1].module.log_std.detach().exp().mean()),
+                       score_mean=float(batch["next", "grasp_score"].mean()),
+                       **{f"episode_{k}": v for k, v in self.rollout.stats.pop().items()})
+        return metrics
+
+    # ------------------------------------------------------------ state
+    def state_dict(self) -> dict:
+        """Everything for an exact resume: networks, optimiser, counters, RNGs, env and collector state."""
+        return {"actor": self.actor.state_dict(), "critic": self.critic.state_dict(), "optim": self.optim.state_dict(),
+                "synergy": synergy_state(self.base_env.synergy),
+                "iterations": self.iterations, "frames": self.frames, "torch_rng": torch.get_rng_state(),
+                "env": self.base_env.get_state(), "rollout": self.rollout.state_dict(), "config": asdict(self.config)}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.base_env.synergy = synergy_from_state(state["synergy"])
+        self.actor.load_state_dict(state["actor"])
+        self.critic.load_state_dict(state["critic"])
+        self.optim.load_state_dict(state["optim"])
+        self.iterations, self.frames = int(state["iterations"]), int(state["frames"])
+        torch.set_rng_state(state["torch_rng"])
+        self.base_env.set_state(state["env"])
+        self.rollout.load_state_dict(state["rollout"])

@@ -1,0 +1,103 @@
+"""The on-policy collector: step a policy and a batched TorchRL env for T steps, keep the carrier.
+
+`Rollout` owns the carrier tensordict (the observation to act on, the recurrent states) between
+calls, so consecutive batches continue the same episodes, and it can be saved and restored for
+exact resume. It also gathers per-episode statistics as episodes end.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.envs import EnvBase, ExplorationType, set_exploration_type
+
+TERMS = ("coverage", "height", "hold")
+
+
+@dataclass
+class EpisodeStats:
+    """Running per-world sums of the current episodes and the records of finished ones."""
+
+    num_envs: int
+    ret: np.ndarray = None
+    length: np.ndarray = None
+    lifted: np.ndarray = None
+    terms: np.ndarray = None
+    finished: list = field(default_factory=list)
+
+    def __post_init__(self):
+        n = self.num_envs
+        self.ret, self.length = np.zeros(n), np.zeros(n, dtype=np.int64)
+        self.lifted, self.terms = np.zeros(n, dtype=bool), np.zeros((n, len(TERMS)))
+
+    def update(self, step: TensorDictBase) -> None:
+        """Add one env step ("next" sub-tensordict, batch [N]); close the episodes that ended."""
+        r = step["reward"].reshape(-1).numpy().astype(np.float64)
+        terms = np.stack([step["reward_terms", k].reshape(-1).numpy() for k in TERMS], axis=1)
+        self.ret += r
+        self.length += 1
+        self.lifted |= step["lifting"].reshape(-1).numpy()
+        self.terms += terms
+        done = step["done"].reshape(-1).numpy()
+        fault = step["physics_fault"].reshape(-1).numpy()
+        for i in np.flatnonzero(done):
+            self.finished.append({"return": self.ret[i], "length": int(self.length[i]), "lifted": bool(self.lifted[i]),
+                                  "success": bool(terms[i, TERMS.index("hold")] > 0 and not fault[i]),
+                                  "fault": bool(fault[i]),
+                                  **{f"reward_{k}": self.terms[i, j] for j, k in enumerate(TERMS)}})
+            self.ret[i], self.length[i], self.lifted[i], self.terms[i] = 0.0, 0, False, 0.0
+
+    def pop(self) -> dict[str, float]:
+        """Means over the episodes finished since the last pop (empty dict if none)."""
+        done, self.finished = self.finished, []
+        if not done:
+            return {}
+        keys = done[0].keys()
+        out = {k: float(np.mean([d[k] for d in done])) for k in keys}
+        out["episodes"] = len(done)
+        return out
+
+    def state_dict(self) -> dict:
+        return {"ret": self.ret.copy(), "length": self.length.copy(), "lifted": self.lifted.copy(),
+                "terms": self.terms.copy()}
+
+    def load_state_dict(self, state: dict) -> None:
+        for k in ("ret", "length", "lifted", "terms"):
+            setattr(self, k, np.asarray(state[k], dtype=getattr(self, k).dtype).copy())
+
+
+class Rollout:
+    """Collect batches [N, T] from `env` with `policy` (a TensorDict module or a callable on tensordicts)."""
+
+    def __init__(self, env: EnvBase, policy, steps: int, exploration: ExplorationType = ExplorationType.RANDOM):
+        if steps < 1:
+            raise ValueError(f"Rollout(steps): expected a positive integer, got {steps}")
+        self.env, self.policy, self.steps, self.exploration = env, policy, int(steps), exploration
+        self.carrier: TensorDictBase | None = None
+        self.stats = EpisodeStats(int(env.batch_size[0]))
+
+    def collect(self) -> TensorDictBase:
+        """One batch of `steps` transitions per world, batch [N, T], with "next" filled in."""
+        if self.carrier is None:
+            self.carrier = self.env.reset()
+        frames = []
+        td = self.carrier
+        with torch.no_grad(), set_exploration_type(self.exploration):
+            for _ in range(self.steps):
+                td = self.policy(td)
+                out, td = self.env.step_and_maybe_reset(td)
+                self.stats.update(out["next"])
+                frames.append(out)
+        self.carrier = td
+        return torch.stack(frames, dim=1)
+
+    def state_dict(self) -> dict:
+        return {"carrier": None if self.carrier is None else self.carrier.to_dict(), "stats": self.stats.state_dict()}
+
+    def load_state_dict(self, state: dict) -> None:
+        c = state["carrier"]
+        self.carrier = None if c is None else TensorDict(c, batch_size=self.env.batch_size)
+        self.stats.load_state_dict(state["stats"])

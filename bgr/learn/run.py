@@ -1,0 +1,141 @@
+"""Run folders: resolved config, CSV and TensorBoard logs, a progress line with ETA, checkpoints.
+
+Layout of a run folder:
+  config.json       the resolved configuration (what `--resume` rebuilds the run from)
+  metrics.csv       one row per iteration (union of all metric names; blanks where absent)
+  tb/               TensorBoard event files
+  checkpoint.pt     the latest exact-resume checkpoint (written atomically)
+  policy.pt         the trained policy alone (what `bgr eval --checkpoint` loads)
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+from bgr.io import atomic_write_json, atomic_write_text
+
+
+def parse_budget(text: str) -> tuple[int | None, float | None]:
+    """'3h', '45m', '90s' -> (None, seconds); '5M', '2.5e6', '200k' env frames -> (frames, None)."""
+    t = str(text).strip()
+    units = {"h": 3600.0, "m": 60.0, "s": 1.0}
+    mult = {"k": 1e3, "M": 1e6, "G": 1e9}
+    try:
+        if t and t[-1] in units:
+            value = float(t[:-1]) * units[t[-1]]
+            if value > 0:
+                return None, value
+        else:
+            value = float(t[:-1]) * mult[t[-1]] if t and t[-1] in mult else float(t)
+            if value >= 1:
+                return int(value), None
+    except ValueError:
+        pass
+    raise ValueError(f"--budget: expected a time ('3h', '45m', '90s') or a number of env frames ('5M', '200k', "
+                     f"'2.5e6'), got {text!r}")
+
+
+class MetricsLog:
+    """Per-iteration metrics to metrics.csv (rewritten atomically) and TensorBoard, keyed by iteration."""
+
+    def __init__(self, folder: Path, resume_iteration: int | None = None):
+        self.path = folder / "metrics.csv"
+        self.rows: list[dict] = []
+        if resume_iteration is not None and self.path.is_file():
+            with open(self.path, newline="") as f:
+                self.rows = [r for r in csv.DictReader(f) if int(r["iteration"]) <= resume_iteration]
+        from torch.utils.tensorboard import SummaryWriter
+
+        # purge_step drops events logged after the checkpoint, so a resumed curve continues where it stopped.
+        self.tb = SummaryWriter(str(folder / "tb"), purge_step=None if resume_iteration is None else resume_iteration + 1)
+
+    def log(self, iteration: int, metrics: dict[str, float]) -> None:
+        row = {"iteration": iteration, **metrics}
+        self.rows.append(row)
+        for k, v in metrics.items():
+            if isinstance(v, (int, float)) and math.isfinite(v):
+                self.tb.add_scalar(k, v, iteration)
+
+    def flush(self) -> None:
+        names: list[str] = []
+        for r in self.rows:
+            names += [k for k in r if k not in names]
+        buf = io.StringIO()
+        w = csv.DictWriter(buf, fieldnames=names)
+        w.writeheader()
+        w.writerows(self.rows)
+        atomic_write_text(self.path, buf.getvalue())
+        self.tb.flush()
+
+    def close(self) -> None:
+        self.flush()
+        self.tb.close()
+
+
+class Progress:
+    """A one-line progress report with an ETA against a frame or time budget."""
+
+    def __init__(self, frames_budget: int | None, seconds_budget: float | None, stream=sys.stderr):
+        self.frames_budget, self.seconds_budget, self.stream = frames_budget, seconds_budget, stream
+
+    def fraction(self, frames: int, seconds: float) -> float:
+        if self.frames_budget:
+            return min(1.0, frames / self.frames_budget)
+        return min(1.0, seconds / self.seconds_budget) if self.seconds_budget else 0.0
+
+    def done(self, frames: int, seconds: float) -> bool:
+        return self.fraction(frames, seconds) >= 1.0
+
+    def line(self, iteration: int, frames: int, seconds: float, session_frames: int, session_s: float,
+             metrics: dict[str, float]) -> str:
+        frac = self.fraction(frames, seconds)
+        rate = session_frames / max(session_s, 1e-9)
+        if self.frames_budget:
+            eta = max(0.0, self.frames_budget - frames) / max(rate, 1e-9)
+        else:
+            eta = max(0.0, (self.seconds_budget or 0.0) - seconds)
+        parts = [f"iter {iteration}", f"{frames / 1e6:.2f}M frames", f"{100 * frac:4.1f}%",
+                 f"{rate:.0f} frames/s", f"elapsed {_hms(seconds)}", f"ETA {_hms(eta)}"]
+        for key, label in (("episode_success", "success"), ("episode_lifted", "lifted"), ("episode_return", "return"),
+                           ("loss", "loss"), ("eval_success", "eval success")):
+            if key in metrics:
+                parts.append(f"{label} {metrics[key]:.3f}")
+        return " | ".join(parts)
+
+    def print(self, text: str) -> None:
+        print(text, file=self.stream, flush=True)
+
+
+def _hms(seconds: float) -> str:
+    s = int(round(seconds))
+    return f"{s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}"
+
+
+def write_config(folder: Path, config: dict) -> Path:
+    return atomic_write_json(folder / "config.json", config)
+
+
+def read_config(folder: Path) -> dict:
+    path = Path(folder) / "config.json"
+    if not path.is_file():
+        raise FileNotFoundError(f"--resume {folder}: no config.json there (not a bgr run folder)")
+    return json.loads(path.read_text())
+
+
+class Stopwatch:
+    """Wall-clock of a run across sessions: seconds so far = stored + this session's."""
+
+    def __init__(self, stored: float = 0.0):
+        self.stored, self.t0 = float(stored), time.perf_counter()
+
+    def session(self) -> float:
+        return time.perf_counter() - self.t0
+
+    def total(self) -> float:
+        return self.stored + self.session()

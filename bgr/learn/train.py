@@ -1,0 +1,149 @@
+"""`bgr train`: the teacher's PPO run, with a run folder, logs, checkpoints and exact resume."""
+
+from __future__ import annotations
+
+import dataclasses
+import platform
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import torch
+
+from bgr.envs.grasp_lift import GraspLiftEnv
+from bgr.learn.checkpoint import load_checkpoint, save_checkpoint
+from bgr.learn.models import NetworkConfig
+from bgr.learn.ppo import PPOConfig, PPOTrainer, synergy_state
+from bgr.learn.run import MetricsLog, Progress, Stopwatch, parse_budget, read_config, write_config
+from bgr.objects.library import object_set
+from bgr.robot.loader import load_robot
+from bgr.tasks.grasp_lift import GraspLiftConfig
+
+
+@dataclass(frozen=True)
+class TeacherRunConfig:
+    """What a teacher run is: engine, robot, objects, batch, seed, budget and PPO settings."""
+
+    backend: str = "mujoco"
+    robot: str = "default"
+    asset_dir: str | None = None
+    objects: str = "default"
+    num_envs: int = 64
+    seed: int = 0
+    threads: int = 0                   # physics threads (0: all cores)
+    torch_threads: int = 0             # learner threads (0: torch's default)
+    budget: str = "2h"
+    checkpoint_minutes: float = 5.0
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "TeacherRunConfig":
+        ppo = dict(d["ppo"])
+        ppo["network"] = NetworkConfig(**{k: tuple(v) if isinstance(v, list) else v
+                                          for k, v in ppo["network"].items()})
+        return cls(**{**{k: v for k, v in d.items() if not k.startswith("_")}, "ppo": PPOConfig(**ppo)})   # "_host": provenance only
+
+
+def build_trainer(cfg: TeacherRunConfig) -> PPOTrainer:
+    """Seeded env and trainer of a run configuration."""
+    torch.manual_seed(cfg.seed)
+    if cfg.torch_threads:
+        torch.set_num_threads(cfg.torch_threads)
+    robot = load_robot(cfg.robot, asset_dir=cfg.asset_dir)
+    env = GraspLiftEnv(cfg.backend, robot, object_set(cfg.objects), num_envs=cfg.num_envs, arm="training",
+                       seed=cfg.seed, num_threads=cfg.threads)
+    env.set_seed(cfg.seed)
+    return PPOTrainer(env, cfg.ppo)
+
+
+def teacher_policy_payload(trainer: PPOTrainer, cfg: TeacherRunConfig) -> dict:
+    """What inference needs: actor weights, network sizes and dims, and the run it came from."""
+    env = trainer.base_env
+    return {"actor": trainer.actor.state_dict(), "network": asdict(cfg.ppo.network),
+            "synergy": synergy_state(env.synergy), "beta": env.cfg.beta,
+            "obs_dim": env.observation_spec["observation"].shape[-1],
+            "critic_dim": env.observation_spec["critic_observation"].shape[-1],
+            "action_dim": env.action_spec.shape[-1], "frames": trainer.frames, "iterations": trainer.iterations,
+            "run_config": asdict(cfg)}
+
+
+def train_teacher(cfg: TeacherRunConfig | None, out: Path | None = None, resume: Path | None = None,
+                  budget: str | None = None, log_every: int = 1) -> Path:
+    """Run (or resume) PPO until the budget is spent; returns the run folder.
+
+    Resuming rebuilds the run from RUN/config.json; `budget` then replaces the stored budget (to extend a run).
+    """
+    if resume is not None:
+        folder = Path(resume)
+        stored = read_config(folder)
+        cfg = TeacherRunConfig.from_dict(stored)
+        if budget is not None:
+            parse_budget(budget)
+            cfg = dataclasses.replace(cfg, budget=budget)
+            write_config(folder, {**stored, "budget": budget})
+    else:
+        folder = Path(out) if out is not None else Path("runs") / time.strftime("teacher-%Y%m%d-%H%M%S")
+        if (folder / "checkpoint.pt").exists():
+            raise FileExistsError(f"{folder} already holds a run; pass --resume {folder} to continue it")
+        folder.mkdir(parents=True, exist_ok=True)
+        write_config(folder, {**asdict(cfg), "_host": {"platform": platform.platform(), "torch": torch.__version__},
+                              "_task": _jsonable(asdict(GraspLiftConfig()))})
+    frames_budget, seconds_budget = parse_budget(cfg.budget)
+    trainer = build_trainer(cfg)
+    robot = trainer.base_env.robot
+    stored_s = 0.0
+    if resume is not None and (folder / "checkpoint.pt").is_file():
+        state = load_checkpoint(folder / "checkpoint.pt", kind="teacher-run", robot=robot)
+        trainer.load_state_dict(state["trainer"])
+        stored_s = float(state["wall_s"])
+    log = MetricsLog(folder, resume_iteration=trainer.iterations if resume is not None else None)
+    clock, progress = Stopwatch(stored_s), Progress(frames_budget, seconds_budget)
+    frames0 = trainer.frames
+    last_ckpt = time.perf_counter()
+    progress.print(f"teacher run {folder}: {cfg.backend}, robot {robot.name}, {cfg.num_envs} worlds, "
+                   f"budget {cfg.budget}" + (f", resumed at iteration {trainer.iterations}" if stored_s else ""))
+
+    def checkpoint() -> None:
+        save_checkpoint(folder / "checkpoint.pt", {"trainer": trainer.state_dict(), "wall_s": clock.total()},
+                        kind="teacher-run", robot=robot)
+        save_checkpoint(folder / "policy.pt", teacher_policy_payload(trainer, cfg), kind="teacher", robot=robot)
+        log.flush()
+
+    try:
+        while not progress.done(trainer.frames, clock.total()):
+            metrics = trainer.iteration()
+            metrics.update(frames=trainer.frames, wall_s=clock.total())
+            log.log(trainer.iterations, metrics)
+            if trainer.iterations % log_every == 0:
+                progress.print(progress.line(trainer.iterations, trainer.frames, clock.total(),
+                                             trainer.frames - frames0, clock.session(), metrics))
+            if time.perf_counter() - last_ckpt > 60 * cfg.checkpoint_minutes:
+                checkpoint()
+                last_ckpt = time.perf_counter()
+        checkpoint()
+    finally:
+        log.close()
+        trainer.base_env.close()
+    return folder
+
+
+def _jsonable(x):
+    """Tuples and numpy scalars of a config dict as JSON types (the task config written beside the run)."""
+    if isinstance(x, dict):
+        return {k: _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    return x.item() if hasattr(x, "item") else x
+
+
+def config_from_args(args) -> TeacherRunConfig:
+    """TeacherRunConfig from `bgr train` flags (PPO sizes stay at their defaults unless given)."""
+    ppo = PPOConfig()
+    overrides = {k: getattr(args, k) for k in ("steps_per_env", "lr", "epochs") if getattr(args, k, None) is not None}
+    if overrides:
+        ppo = dataclasses.replace(ppo, **overrides)
+    return TeacherRunConfig(backend=args.backend, robot=args.robot,
+                            asset_dir=None if args.asset_dir is None else str(args.asset_dir), objects=args.objects,
+                            num_envs=args.num_envs, seed=args.seed, threads=args.threads,
+                            torch_threads=args.torch_threads, budget=args.budget or TeacherRunConfig.budget,
+                            checkpoint_minutes=args.checkpoint_minutes, ppo=ppo)

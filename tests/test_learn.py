@@ -1,0 +1,215 @@
+"""Teacher learning: PPO with a recurrent policy learns a memory task, recurrent state flows through the
+collector, recurrent-mode replay matches step-wise collection, exact resume, safe checkpoints."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+from tensordict import TensorDict
+from torchrl.data import Binary, Bounded, Composite, Unbounded
+from torchrl.envs import EnvBase
+from torchrl.modules import set_recurrent_mode
+
+from bgr.learn.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from bgr.learn.models import NetworkConfig
+from bgr.learn.ppo import PPOConfig, PPOTrainer
+from bgr.learn.run import parse_budget
+from bgr.learn.train import TeacherRunConfig, build_trainer
+from bgr.robot.loader import load_robot
+
+
+class RecallEnv(EnvBase):
+    """A memory task with GraspLiftEnv's keys: a 2-D target is shown on the first step only, and every
+    step pays -|a[:2] - target|^2. Without memory the best constant action pays -E|target|^2 per step."""
+
+    batch_locked = True
+    LENGTH = 6
+
+    def __init__(self, num_envs: int = 64, seed: int = 0):
+        super().__init__(batch_size=torch.Size([num_envs]))
+        b = (num_envs,)
+        self.observation_spec = Composite(
+            observation=Unbounded(shape=(*b, 3)), critic_observation=Unbounded(shape=(*b, 3)),
+            grasp_score=Bounded(low=0.0, high=1.0, shape=(*b, 1)), lifting=Binary(n=1, shape=(*b, 1), dtype=torch.bool),
+            physics_fault=Binary(n=1, shape=(*b, 1), dtype=torch.bool),
+            reward_terms=Composite(coverage=Unbounded(shape=(*b, 1)), height=Unbounded(shape=(*b, 1)),
+                                   hold=Unbounded(shape=(*b, 1)), shape=b), shape=b)
+        self.action_spec = Bounded(low=-1.0, high=1.0, shape=(*b, 3))
+        self.reward_spec = Unbounded(shape=(*b, 1))
+        self.n = num_envs
+        self.rng = np.random.default_rng(seed)
+        self.target = np.zeros((num_envs, 2))
+        self.t = np.zeros(num_envs, dtype=np.int64)
+
+    def observation_scale(self, key):
+        return torch.zeros(3), torch.ones(3)
+
+    def get_state(self):
+        return {"target": self.target.copy(), "t": self.t.copy(), "rng": self.rng.bit_generator.state}
+
+    def set_state(self, s):
+        self.target, self.t = s["target"].copy(), s["t"].copy()
+        self.rng.bit_generator.state = s["rng"]
+
+    def _set_seed(self, seed):
+        self.rng = np.random.default_rng(seed)
+
+    def _obs(self, reward, done):
+        shown = (self.t == 0)[:, None]
+        obs = np.concatenate([np.where(shown, self.target, 0.0), shown.astype(float)], axis=1)
+        f = lambda x: torch.as_tensor(np.asarray(x, np.float32)).reshape(self.n, -1)  # noqa: E731
+        z = torch.zeros(self.n, 1)
+        hold = f(reward > -0.01)
+        return TensorDict({"observation": f(obs), "critic_observation": f(obs), "grasp_score": z.clone(),
+                           "lifting": torch.zeros(self.n, 1, dtype=torch.bool),
+                           "physics_fault": torch.zeros(self.n, 1, dtype=torch.bool),
+                           "reward_terms": TensorDict({"coverage": z.clone(), "height": z.clone(), "hold": hold}, [self.n]),
+                           "reward": f(reward), "done": torch.as_tensor(done).reshape(-1, 1),
+                           "terminated": torch.zeros(self.n, 1, dtype=torch.bool),
+                           "truncated": torch.as_tensor(done).reshape(-1, 1)}, [self.n])
+
+    def _reset(self, td=None, **kw):
+        ids = np.arange(self.n) if td is None or "_reset" not in td.keys() else np.flatnonzero(td["_reset"].reshape(-1).numpy())
+        self.target[ids] = self.rng.uniform(-0.6, 0.6, size=(len(ids), 2))
+        self.t[ids] = 0
+        out = self._obs(np.zeros(self.n), np.zeros(self.n, bool))
+        del out["reward"]
+        return out
+
+    def _step(self, td):
+        a = td["action"].numpy().astype(np.float64)
+        reward = -np.sum((a[:, :2] - self.target) ** 2, axis=1)
+        self.t += 1
+        return self._obs(reward, self.t >= self.LENGTH)
+
+
+SMALL = PPOConfig(steps_per_env=12, epochs=4, minibatches=2, lr=3e-3, entropy_coeff=0.0,
+                  network=NetworkConfig(gru_hidden=32, mlp=(32,), init_std=0.3, init_score=0.0))
+
+
+def mean_step_reward(trainer: PPOTrainer, iterations: int = 2) -> float:
+    trainer.rollout.stats.pop()
+    rewards = []
+    for _ in range(iterations):
+        rewards.append(float(trainer.rollout.collect()["next", "reward"].mean()))
+    return float(np.mean(rewards))
+
+
+def test_ppo_learns_to_remember_a_target_beyond_the_memoryless_optimum():
+    torch.manual_seed(0)
+    trainer = PPOTrainer(RecallEnv(64, seed=0), SMALL)
+    before = mean_step_reward(trainer)
+    for _ in range(60):
+        trainer.iteration()
+    after = mean_step_reward(trainer)
+    memoryless = -2 * 1.2 ** 2 / 12      # -E|target|^2 for target ~ U[-0.6, 0.6]^2: the best without memory
+    assert before < memoryless
+    # Steps 2..6 see no target: beating the memoryless bound by this much needs the GRU to carry it.
+    assert after > 0.5 * memoryless, (before, after, memoryless)
+
+
+def test_recurrent_replay_matches_stepwise_collection_across_resets():
+    """Log-probs recomputed in recurrent mode over [N, T] sequences (with resets inside) equal those of collection."""
+    torch.manual_seed(1)
+    trainer = PPOTrainer(RecallEnv(8, seed=1), SMALL)
+    batch = trainer.rollout.collect()                    # T = 12 > episode length 6: a reset inside every row
+    assert bool(batch["is_init"][:, 6].all()) and not bool(batch["is_init"][:, 1:6].any())
+    with torch.no_grad(), set_recurrent_mode(True):
+        dist = trainer.actor.get_dist(batch.clone())
+        logp = dist.log_prob(batch["action"])
+    torch.testing.assert_close(logp, batch["action_log_prob"], atol=1e-4, rtol=1e-4)
+
+
+def test_recurrent_state_flows_through_the_collector():
+    trainer = build_trainer(TeacherRunConfig(num_envs=3, threads=1, ppo=dataclasses.replace(PPOConfig(), steps_per_env=5)))
+    try:
+        batch = trainer.rollout.collect()
+    finally:
+        trainer.base_env.close()
+    h, h_next = batch["actor_h"], batch["next", "actor_h"]
+    assert torch.count_nonzero(h[:, 0]) == 0                      # primer: zero state at the episode start
+    torch.testing.assert_close(h[:, 1:], h_next[:, :-1], rtol=0, atol=0)   # carried from step to step
+    assert float((h_next[:, 1:] - h_next[:, :-1]).abs().amax()) > 1e-3       # and it changes
+    assert torch.count_nonzero(batch["critic_h"][:, 1:]) > 0
+
+
+def test_resume_gives_the_same_next_update(tmp_path):
+    cfg = TeacherRunConfig(num_envs=4, seed=1, threads=1, ppo=PPOConfig(steps_per_env=6, epochs=2, minibatches=2))
+    uninterrupted = build_trainer(cfg)
+    uninterrupted.iteration()
+    uninterrupted.iteration()
+    killed = build_trainer(cfg)
+    killed.iteration()
+    save_checkpoint(tmp_path / "c.pt", {"trainer": killed.state_dict()}, kind="teacher-run", robot=killed.base_env.robot)
+    resumed = build_trainer(dataclasses.replace(cfg, seed=7))   # a different seed: everything must come from the file
+    resumed.load_state_dict(load_checkpoint(tmp_path / "c.pt", kind="teacher-run", robot=resumed.base_env.robot)["trainer"])
+    resumed.iteration()
+    for a, b in zip(uninterrupted.params, resumed.params):
+        torch.testing.assert_close(a, b, rtol=0, atol=0)
+    assert max(float((a - b).abs().max()) for a, b in zip(uninterrupted.params, killed.params)) > 0
+    for t in (uninterrupted, killed, resumed):
+        t.base_env.close()
+
+
+def test_checkpoint_refuses_another_robot_and_another_kind(tmp_path):
+    robot = load_robot("default")
+    save_checkpoint(tmp_path / "p.pt", {"w": torch.ones(2), "a": np.arange(3)}, kind="teacher", robot=robot)
+    out = load_checkpoint(tmp_path / "p.pt", kind="teacher", robot=robot)
+    assert out["a"].tolist() == [0, 1, 2] and isinstance(out["a"], np.ndarray)
+    other = dataclasses.replace(robot, name="other-robot")
+    with pytest.raises(CheckpointError, match="made for robot 'bgr-default'"):
+        load_checkpoint(tmp_path / "p.pt", kind="teacher", robot=other)
+    with pytest.raises(CheckpointError, match="a 'teacher' checkpoint, expected 'student'"):
+        load_checkpoint(tmp_path / "p.pt", kind="student", robot=robot)
+    (tmp_path / "bad.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(CheckpointError, match="not a loadable bgr checkpoint"):
+        load_checkpoint(tmp_path / "bad.pt", kind="teacher")
+
+
+def test_checkpoint_load_rejects_arbitrary_pickles(tmp_path):
+    class Evil:
+        def __reduce__(self):
+            return (print, ("executed",))
+
+    torch.save({"format": 1, "kind": "teacher", "payload": Evil()}, tmp_path / "evil.pt")
+    with pytest.raises(CheckpointError, match="not a loadable"):
+        load_checkpoint(tmp_path / "evil.pt", kind="teacher")
+
+
+@pytest.mark.parametrize("text, expected", [("2h", (None, 7200.0)), ("45m", (None, 2700.0)), ("90s", (None, 90.0)),
+                                            ("5M", (5_000_000, None)), ("200k", (200_000, None)),
+                                            ("2.5e6", (2_500_000, None))])
+def test_parse_budget(text, expected):
+    assert parse_budget(text) == expected
+
+
+@pytest.mark.parametrize("text", ["", "fast", "-3h", "0m", "3x"])
+def test_parse_budget_rejects(text):
+    with pytest.raises(ValueError, match="--budget"):
+        parse_budget(text)
+
+
+def test_bgr_train_smoke_run_and_resume(tmp_path):
+    """`bgr train` end to end with a tiny budget, then `--resume` extends the same curve."""
+    import csv
+    import subprocess
+    import sys
+
+    run = tmp_path / "run"
+    base = [sys.executable, "-m", "bgr.cli", "train"]
+    common = ["--num-envs", "4", "--steps-per-env", "8", "--threads", "1", "--torch-threads", "1"]
+    subprocess.run(base + ["--budget", "200", "--out", str(run), *common], check=True, capture_output=True, timeout=300)
+    for name in ("config.json", "metrics.csv", "checkpoint.pt", "policy.pt"):
+        assert (run / name).is_file(), name
+    first = list(csv.DictReader(open(run / "metrics.csv")))
+    assert int(first[-1]["frames"]) >= 200
+    done = subprocess.run(base + ["--resume", str(run), "--budget", "400"], check=True, capture_output=True,
+                          timeout=300, text=True)
+    assert "resumed at iteration" in done.stderr
+    rows = list(csv.DictReader(open(run / "metrics.csv")))
+    assert [int(r["iteration"]) for r in rows] == list(range(1, len(rows) + 1))
+    assert len(rows) > len(first) and int(rows[-1]["frames"]) >= 400
+    assert float(rows[len(first)]["wall_s"]) > float(first[-1]["wall_s"])   # the clock continues
