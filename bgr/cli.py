@@ -100,6 +100,18 @@ def cmd_curves(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_score_trace(args: argparse.Namespace) -> int:
+    import json
+
+    from bgr.score_trace import crossing_report, plot_traces, record_traces
+
+    tr = record_traces(args.policy, args.robot, args.episodes, args.seed, args.backend, args.window)
+    report = crossing_report(tr)
+    print(json.dumps({k: report[k] for k in ("episodes", "crossed", "crossed_before_contact")}))
+    print(f"wrote {plot_traces(tr, args.out, count=args.plot)}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="bgr", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -177,6 +189,17 @@ def build_parser() -> argparse.ArgumentParser:
     curves.add_argument("--window", type=int, default=10, help="moving-average window (iterations)")
     curves.add_argument("--out", type=Path, default=Path("curves.png"), help="PNG file to write")
     curves.set_defaults(func=cmd_curves)
+
+    trace = sub.add_parser("score-trace", help="grasp score and contacts over time for a learned policy")
+    _backend_arg(trace)
+    _robot_args(trace)
+    trace.add_argument("--policy", default="student", help="student, teacher or a checkpoint file")
+    trace.add_argument("--episodes", type=int, default=16)
+    trace.add_argument("--seed", type=int, default=0)
+    trace.add_argument("--window", type=float, default=10.0, help="seconds per episode")
+    trace.add_argument("--plot", type=int, default=4, help="episodes to draw")
+    trace.add_argument("--out", type=Path, default=Path("score_trace.png"))
+    trace.set_defaults(func=cmd_score_trace)
     from bgr.learn.distill_cli import add_distill_parser   # `bgr distill` (DAgger student)
     add_distill_parser(sub, _backend_arg, _robot_args, _check_backend)
     return parser

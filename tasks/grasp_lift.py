@@ -55,7 +55,9 @@ class GraspLiftConfig:
     palm_quat: tuple[float, float, float, float] | None = None
     lift_height: float = 0.25                   # palm height above the table top in the lift phase (h_lift)
     # Rewards (times the control period).
-    coverage_weight: float = 0.2
+    # Coverage is shaping: at 0.2 touching without lifting was a local optimum of the teacher (0 % success
+    # after 0.4M frames; the deterministic policy kept 5-7 contacts and its score at 0.2, never lifting).
+    coverage_weight: float = 0.05
     height_weight: float = 10.0
     hold_weight: float = 2.0
     height_cap: float = 0.15                    # z_max of the height term

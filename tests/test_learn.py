@@ -87,7 +87,7 @@ class RecallEnv(EnvBase):
 
 
 SMALL = PPOConfig(steps_per_env=12, epochs=4, minibatches=2, lr=3e-3, entropy_coeff=0.0,
-                  network=NetworkConfig(gru_hidden=32, mlp=(32,), init_std=0.3, init_score=0.0))
+                  network=NetworkConfig(gru_hidden=32, mlp=(32,), init_std=0.3, init_score=0.0, init_targets="middle"))
 
 
 def mean_step_reward(trainer: PPOTrainer, iterations: int = 2) -> float:

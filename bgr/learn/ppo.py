@@ -21,7 +21,7 @@ from torchrl.objectives.value.functional import generalized_advantage_estimate
 
 from bgr.control.synergy import SynergyBasis
 from bgr.envs.grasp_lift import GraspLiftEnv
-from bgr.learn.models import NetworkConfig, make_teacher
+from bgr.learn.models import NetworkConfig, initial_action_mean, make_teacher
 from bgr.learn.rollout import Rollout
 
 
@@ -72,8 +72,12 @@ class PPOTrainer:
         obs_dim = env.observation_spec["observation"].shape[-1]
         critic_dim = env.observation_spec["critic_observation"].shape[-1]
         act_dim = env.action_spec.shape[-1]
+        hand = env.robot.hand if config.network.init_targets == "closure" else None
+        init_loc = initial_action_mean(config.network, act_dim - 1, *(() if hand is None else
+                                       (hand.group.lower, hand.group.upper, hand.close)))
         self.actor, self.critic, grus = make_teacher(obs_dim, critic_dim, act_dim, env.observation_scale("observation"),
-                                                     env.observation_scale("critic_observation"), config.network)
+                                                     env.observation_scale("critic_observation"), config.network,
+                                                     init_loc)
         self.env = teacher_env(env, grus)
         self.rollout = Rollout(self.env, self._act, config.steps_per_env)
         self.loss = ClipPPOLoss(self.actor, self.critic, clip_epsilon=config.clip_epsilon,

@@ -17,7 +17,7 @@ from bgr.learn.ppo import PPOConfig, PPOTrainer, synergy_state
 from bgr.learn.run import MetricsLog, Progress, Stopwatch, parse_budget, read_config, write_config
 from bgr.objects.library import object_set
 from bgr.robot.loader import load_robot
-from bgr.tasks.grasp_lift import GraspLiftConfig
+from bgr.tasks.grasp_lift import GraspLiftConfig, Randomization
 
 
 @dataclass(frozen=True)
@@ -35,13 +35,17 @@ class TeacherRunConfig:
     budget: str = "2h"
     checkpoint_minutes: float = 5.0
     ppo: PPOConfig = field(default_factory=PPOConfig)
+    task: GraspLiftConfig = field(default_factory=GraspLiftConfig)
 
     @classmethod
     def from_dict(cls, d: dict) -> "TeacherRunConfig":
         ppo = dict(d["ppo"])
         ppo["network"] = NetworkConfig(**{k: tuple(v) if isinstance(v, list) else v
                                           for k, v in ppo["network"].items()})
-        return cls(**{**{k: v for k, v in d.items() if not k.startswith("_")}, "ppo": PPOConfig(**ppo)})   # "_host": provenance only
+        task = _tuples(dict(d["task"]))
+        task["randomization"] = Randomization(**task["randomization"])
+        fields = {k: v for k, v in d.items() if not k.startswith("_")}   # "_host": provenance only
+        return cls(**{**fields, "ppo": PPOConfig(**ppo), "task": GraspLiftConfig(**task)})
 
 
 def build_trainer(cfg: TeacherRunConfig) -> PPOTrainer:
@@ -50,8 +54,8 @@ def build_trainer(cfg: TeacherRunConfig) -> PPOTrainer:
     if cfg.torch_threads:
         torch.set_num_threads(cfg.torch_threads)
     robot = load_robot(cfg.robot, asset_dir=cfg.asset_dir)
-    env = GraspLiftEnv(cfg.backend, robot, object_set(cfg.objects), num_envs=cfg.num_envs, arm="training",
-                       seed=cfg.seed, num_threads=cfg.threads)
+    env = GraspLiftEnv(cfg.backend, robot, object_set(cfg.objects), num_envs=cfg.num_envs, config=cfg.task,
+                       arm="training", seed=cfg.seed, num_threads=cfg.threads)
     env.set_seed(cfg.seed)
     return PPOTrainer(env, cfg.ppo)
 
@@ -86,8 +90,8 @@ def train_teacher(cfg: TeacherRunConfig | None, out: Path | None = None, resume:
         if (folder / "checkpoint.pt").exists():
             raise FileExistsError(f"{folder} already holds a run; pass --resume {folder} to continue it")
         folder.mkdir(parents=True, exist_ok=True)
-        write_config(folder, {**asdict(cfg), "_host": {"platform": platform.platform(), "torch": torch.__version__},
-                              "_task": _jsonable(asdict(GraspLiftConfig()))})
+        write_config(folder, _jsonable({**asdict(cfg), "_host": {"platform": platform.platform(),
+                                                                  "torch": torch.__version__}}))
     frames_budget, seconds_budget = parse_budget(cfg.budget)
     trainer = build_trainer(cfg)
     robot = trainer.base_env.robot
@@ -134,6 +138,11 @@ def _jsonable(x):
     if isinstance(x, (list, tuple)):
         return [_jsonable(v) for v in x]
     return x.item() if hasattr(x, "item") else x
+
+
+def _tuples(d: dict) -> dict:
+    """JSON lists back to the tuples of a frozen config dataclass (one level)."""
+    return {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
 
 
 def config_from_args(args) -> TeacherRunConfig:
