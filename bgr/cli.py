@@ -112,6 +112,14 @@ def cmd_score_trace(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_ship(args: argparse.Namespace) -> int:
+    from bgr.learn.ship import ship_policy
+    from bgr.robot.loader import load_robot
+
+    print(f"wrote {ship_policy(args.run, args.name, load_robot(args.robot, asset_dir=args.asset_dir))}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="bgr", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -189,6 +197,12 @@ def build_parser() -> argparse.ArgumentParser:
     curves.add_argument("--window", type=int, default=10, help="moving-average window (iterations)")
     curves.add_argument("--out", type=Path, default=Path("curves.png"), help="PNG file to write")
     curves.set_defaults(func=cmd_curves)
+
+    ship = sub.add_parser("ship", help="copy a run's policy into the package as the shipped teacher or student")
+    ship.add_argument("run", type=Path, help="run folder of `bgr train` or `bgr distill`")
+    ship.add_argument("--as", dest="name", choices=("teacher", "student"), required=True)
+    _robot_args(ship)
+    ship.set_defaults(func=cmd_ship)
 
     trace = sub.add_parser("score-trace", help="grasp score and contacts over time for a learned policy")
     _backend_arg(trace)
