@@ -149,7 +149,7 @@ def test_resume_gives_the_same_next_update(tmp_path):
     resumed.iteration()
     for a, b in zip(uninterrupted.params, resumed.params):
         torch.testing.assert_close(a, b, rtol=0, atol=0)
-    assert max(float((a - b).abs().max()) for a, b in zip(uninterrupted.params, killed.params)) > 0
+    assert max(float((a - b).detach().abs().max()) for a, b in zip(uninterrupted.params, killed.params)) > 0
     for t in (uninterrupted, killed, resumed):
         t.base_env.close()
 

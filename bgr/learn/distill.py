@@ -15,26 +15,14 @@ from pathlib import Path
 import torch
 
 from bgr.envs.grasp_lift import GraspLiftEnv
-from bgr.learn.checkpoint import (
-    CheckpointError,
-    file_sha256,
-    load_checkpoint,
-    save_checkpoint,
-)
+from bgr.learn.checkpoint import CheckpointError, file_sha256
 from bgr.learn.dagger import DAggerConfig, DAggerTrainer
 from bgr.learn.policies import load_teacher
 from bgr.learn.ppo import synergy_state
-from bgr.tasks.grasp_lift import GraspLiftConfig
-from bgr.learn.run import (
-    MetricsLog,
-    Progress,
-    Stopwatch,
-    parse_budget,
-    read_config,
-    write_config,
-)
+from bgr.learn.run import parse_budget, read_config, run_until_budget, write_config
 from bgr.objects.library import object_set
 from bgr.robot.loader import load_robot
+from bgr.tasks.grasp_lift import GraspLiftConfig
 
 
 @dataclass(frozen=True)
@@ -107,48 +95,19 @@ def distill_student(cfg: StudentRunConfig | None, out: Path | None = None, resum
         folder = Path(out) if out is not None else Path("runs") / time.strftime("student-%Y%m%d-%H%M%S")
         if (folder / "checkpoint.pt").exists():
             raise FileExistsError(f"{folder} already holds a run; pass --resume {folder} to continue it")
-    frames_budget, seconds_budget = parse_budget(cfg.budget)
+    parse_budget(cfg.budget)
     trainer = build_distiller(cfg)          # fails here, before any folder is written, on a wrong teacher
     if resume is None:
         folder.mkdir(parents=True, exist_ok=True)
         write_config(folder, {**asdict(cfg), "_host": {"platform": platform.platform(), "torch": torch.__version__}})
-    robot = trainer.base_env.robot
-    stored_s = 0.0
-    if resume is not None and (folder / "checkpoint.pt").is_file():
-        state = load_checkpoint(folder / "checkpoint.pt", kind="student-run", robot=robot)
-        trainer.load_state_dict(state["trainer"])
-        stored_s = float(state["wall_s"])
-    log = MetricsLog(folder, resume_iteration=trainer.iterations if resume is not None else None)
-    clock, progress = Stopwatch(stored_s), Progress(frames_budget, seconds_budget)
-    frames0 = trainer.frames
-    last_ckpt = time.perf_counter()
-    progress.print(f"student run {folder}: {cfg.backend}, robot {robot.name}, {cfg.num_envs} worlds, teacher "
-                   f"{cfg.teacher} ({cfg.teacher_sha256[:12]}), budget {cfg.budget}"
-                   + (f", resumed at iteration {trainer.iterations}" if stored_s else ""))
-
-    def checkpoint() -> None:
-        save_checkpoint(folder / "checkpoint.pt", {"trainer": trainer.state_dict(), "wall_s": clock.total()},
-                        kind="student-run", robot=robot)
-        save_checkpoint(folder / "policy.pt", student_policy_payload(trainer, cfg), kind="student", robot=robot)
-        log.flush()
-
-    try:
-        while not progress.done(trainer.frames, clock.total()):
-            metrics = trainer.iteration()
-            metrics.update(frames=trainer.frames, wall_s=clock.total())
-            log.log(trainer.iterations, metrics)
-            if trainer.iterations % log_every == 0:
-                progress.print(progress.line(trainer.iterations, trainer.frames, clock.total(),
-                                             trainer.frames - frames0, clock.session(), metrics)
-                               + f" | beta {metrics['beta']:.2f} | train mse {metrics['train_mse']:.4f}"
-                               + f" | held-out mse {metrics['holdout_mse']:.4f}")
-            if time.perf_counter() - last_ckpt > 60 * cfg.checkpoint_minutes:
-                checkpoint()
-                last_ckpt = time.perf_counter()
-        checkpoint()
-    finally:
-        log.close()
-        trainer.base_env.close()
+    run_until_budget(folder, trainer, run_kind="student-run", policy_kind="student",
+                     policy_payload=lambda: student_policy_payload(trainer, cfg), budget=cfg.budget,
+                     checkpoint_minutes=cfg.checkpoint_minutes, resume=resume is not None, log_every=log_every,
+                     header=f"student run {folder}: {cfg.backend}, robot {trainer.base_env.robot.name}, "
+                            f"{cfg.num_envs} worlds, teacher {cfg.teacher} ({cfg.teacher_sha256[:12]}), "
+                            f"budget {cfg.budget}",
+                     suffix=lambda m: (f" | beta {m['beta']:.2f} | train mse {m['train_mse']:.4f}"
+                                       f" | held-out mse {m['holdout_mse']:.4f}"))
     return folder
 
 

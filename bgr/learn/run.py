@@ -139,3 +139,50 @@ class Stopwatch:
 
     def total(self) -> float:
         return self.stored + self.session()
+
+
+def run_until_budget(folder: Path, trainer, *, run_kind: str, policy_kind: str, policy_payload, budget: str,
+                     checkpoint_minutes: float, resume: bool, header: str, suffix=None, log_every: int = 1) -> None:
+    """The loop shared by `bgr train` and `bgr distill`: iterate until the budget is spent, log every
+    iteration, checkpoint every `checkpoint_minutes` and at the end (RUN/checkpoint.pt for exact resume,
+    RUN/policy.pt for inference).
+
+    trainer: has iteration() -> metrics, state_dict(), load_state_dict(), iterations, frames, base_env.
+    policy_payload: () -> dict written as the `policy_kind` checkpoint. suffix: metrics -> extra progress text.
+    """
+    from bgr.learn.checkpoint import load_checkpoint, save_checkpoint
+
+    frames_budget, seconds_budget = parse_budget(budget)
+    robot = trainer.base_env.robot
+    stored_s = 0.0
+    if resume and (folder / "checkpoint.pt").is_file():
+        state = load_checkpoint(folder / "checkpoint.pt", kind=run_kind, robot=robot)
+        trainer.load_state_dict(state["trainer"])
+        stored_s = float(state["wall_s"])
+    log = MetricsLog(folder, resume_iteration=trainer.iterations if resume else None)
+    clock, progress = Stopwatch(stored_s), Progress(frames_budget, seconds_budget)
+    frames0, last_ckpt = trainer.frames, time.perf_counter()
+    progress.print(header + (f", resumed at iteration {trainer.iterations}" if stored_s else ""))
+
+    def checkpoint() -> None:
+        save_checkpoint(folder / "checkpoint.pt", {"trainer": trainer.state_dict(), "wall_s": clock.total()},
+                        kind=run_kind, robot=robot)
+        save_checkpoint(folder / "policy.pt", policy_payload(), kind=policy_kind, robot=robot)
+        log.flush()
+
+    try:
+        while not progress.done(trainer.frames, clock.total()):
+            metrics = trainer.iteration()
+            metrics.update(frames=trainer.frames, wall_s=clock.total())
+            log.log(trainer.iterations, metrics)
+            if trainer.iterations % log_every == 0:
+                line = progress.line(trainer.iterations, trainer.frames, clock.total(), trainer.frames - frames0,
+                                     clock.session(), metrics)
+                progress.print(line + (suffix(metrics) if suffix else ""))
+            if time.perf_counter() - last_ckpt > 60 * checkpoint_minutes:
+                checkpoint()
+                last_ckpt = time.perf_counter()
+        checkpoint()
+    finally:
+        log.close()
+        trainer.base_env.close()

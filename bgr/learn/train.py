@@ -11,10 +11,9 @@ from pathlib import Path
 import torch
 
 from bgr.envs.grasp_lift import GraspLiftEnv
-from bgr.learn.checkpoint import load_checkpoint, save_checkpoint
 from bgr.learn.models import NetworkConfig
 from bgr.learn.ppo import PPOConfig, PPOTrainer, synergy_state
-from bgr.learn.run import MetricsLog, Progress, Stopwatch, parse_budget, read_config, write_config
+from bgr.learn.run import parse_budget, read_config, run_until_budget, write_config
 from bgr.objects.library import object_set
 from bgr.robot.loader import load_robot
 from bgr.tasks.grasp_lift import GraspLiftConfig, Randomization
@@ -92,42 +91,12 @@ def train_teacher(cfg: TeacherRunConfig | None, out: Path | None = None, resume:
         folder.mkdir(parents=True, exist_ok=True)
         write_config(folder, _jsonable({**asdict(cfg), "_host": {"platform": platform.platform(),
                                                                   "torch": torch.__version__}}))
-    frames_budget, seconds_budget = parse_budget(cfg.budget)
     trainer = build_trainer(cfg)
-    robot = trainer.base_env.robot
-    stored_s = 0.0
-    if resume is not None and (folder / "checkpoint.pt").is_file():
-        state = load_checkpoint(folder / "checkpoint.pt", kind="teacher-run", robot=robot)
-        trainer.load_state_dict(state["trainer"])
-        stored_s = float(state["wall_s"])
-    log = MetricsLog(folder, resume_iteration=trainer.iterations if resume is not None else None)
-    clock, progress = Stopwatch(stored_s), Progress(frames_budget, seconds_budget)
-    frames0 = trainer.frames
-    last_ckpt = time.perf_counter()
-    progress.print(f"teacher run {folder}: {cfg.backend}, robot {robot.name}, {cfg.num_envs} worlds, "
-                   f"budget {cfg.budget}" + (f", resumed at iteration {trainer.iterations}" if stored_s else ""))
-
-    def checkpoint() -> None:
-        save_checkpoint(folder / "checkpoint.pt", {"trainer": trainer.state_dict(), "wall_s": clock.total()},
-                        kind="teacher-run", robot=robot)
-        save_checkpoint(folder / "policy.pt", teacher_policy_payload(trainer, cfg), kind="teacher", robot=robot)
-        log.flush()
-
-    try:
-        while not progress.done(trainer.frames, clock.total()):
-            metrics = trainer.iteration()
-            metrics.update(frames=trainer.frames, wall_s=clock.total())
-            log.log(trainer.iterations, metrics)
-            if trainer.iterations % log_every == 0:
-                progress.print(progress.line(trainer.iterations, trainer.frames, clock.total(),
-                                             trainer.frames - frames0, clock.session(), metrics))
-            if time.perf_counter() - last_ckpt > 60 * cfg.checkpoint_minutes:
-                checkpoint()
-                last_ckpt = time.perf_counter()
-        checkpoint()
-    finally:
-        log.close()
-        trainer.base_env.close()
+    run_until_budget(folder, trainer, run_kind="teacher-run", policy_kind="teacher",
+                     policy_payload=lambda: teacher_policy_payload(trainer, cfg), budget=cfg.budget,
+                     checkpoint_minutes=cfg.checkpoint_minutes, resume=resume is not None, log_every=log_every,
+                     header=f"teacher run {folder}: {cfg.backend}, robot {trainer.base_env.robot.name}, "
+                            f"{cfg.num_envs} worlds, budget {cfg.budget}")
     return folder
 
 
