@@ -96,7 +96,7 @@ def cmd_curves(args: argparse.Namespace) -> int:
     for item in args.runs:
         label, _, path = item.rpartition("=")
         runs[label or Path(path).name] = Path(path)
-    print(f"wrote {plot_curves(runs, args.out, window=args.window)}")
+    print(f"wrote {plot_curves(runs, args.out, window=args.window, lifted=not args.success_only)}")
     return 0
 
 
@@ -195,6 +195,7 @@ def build_parser() -> argparse.ArgumentParser:
     curves = sub.add_parser("curves", help="learning curves (success vs wall-clock and env frames) of run folders")
     curves.add_argument("runs", nargs="+", help="run folders, optionally labelled: teacher=runs/teacher-1")
     curves.add_argument("--window", type=int, default=10, help="moving-average window (iterations)")
+    curves.add_argument("--success-only", action="store_true", help="leave out the reached-lift fraction")
     curves.add_argument("--out", type=Path, default=Path("curves.png"), help="PNG file to write")
     curves.set_defaults(func=cmd_curves)
 

@@ -213,3 +213,11 @@ def test_bgr_train_smoke_run_and_resume(tmp_path):
     assert [int(r["iteration"]) for r in rows] == list(range(1, len(rows) + 1))
     assert len(rows) > len(first) and int(rows[-1]["frames"]) >= 400
     assert float(rows[len(first)]["wall_s"]) > float(first[-1]["wall_s"])   # the clock continues
+    # The trained file evaluates through `bgr eval --policy FILE`, and the report names its hash.
+    import hashlib
+    import json
+
+    subprocess.run([sys.executable, "-m", "bgr.cli", "eval", "--policy", str(run / "policy.pt"), "--episodes", "2",
+                    "--threads", "1", "--out", str(tmp_path / "eval")], check=True, capture_output=True, timeout=300)
+    res = json.loads((tmp_path / "eval" / "results.json").read_text())
+    assert res["episodes"] == 2 and res["checkpoint_sha256"] == hashlib.sha256((run / "policy.pt").read_bytes()).hexdigest()

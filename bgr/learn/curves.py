@@ -37,8 +37,11 @@ def smooth(y: np.ndarray, window: int) -> np.ndarray:
     return out
 
 
-def plot_curves(runs: dict[str, str | Path], out: str | Path, window: int = 10) -> Path:
-    """One figure, two panels (vs wall-clock hours, vs env frames); a line per run and series."""
+def plot_curves(runs: dict[str, str | Path], out: str | Path, window: int = 10, lifted: bool = True) -> Path:
+    """One figure, two panels (vs wall-clock hours, vs env frames); a line per run and series.
+
+    lifted: also draw the fraction of episodes that reached the lift phase (dotted).
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -47,7 +50,7 @@ def plot_curves(runs: dict[str, str | Path], out: str | Path, window: int = 10) 
     fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
     for label, run in runs.items():
         m = read_metrics(run)
-        for key, desc in SERIES:
+        for key, desc in SERIES if lifted else SERIES[:1]:
             if key not in m:
                 continue
             y = smooth(m[key], window)
@@ -56,12 +59,13 @@ def plot_curves(runs: dict[str, str | Path], out: str | Path, window: int = 10) 
             axes[1].plot(m["frames"] / 1e6, y, style, label=f"{label}: {desc}")
     axes[0].set_xlabel("wall-clock (h)")
     axes[1].set_xlabel("env frames (millions, 84 ms policy steps)")
-    axes[0].set_ylabel(f"fraction of training episodes (mean of last {window} iterations)")
+    axes[0].set_ylabel(f"fraction of episodes ({window}-iteration mean)")
     for ax in axes:
         ax.grid(alpha=0.3)
         ax.set_ylim(0, 1)
-    axes[1].legend(loc="lower right", fontsize=8)
-    fig.tight_layout()
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=2, fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, 0.06 * (1 + (len(labels) - 1) // 2), 1, 1))
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110)
     plt.close(fig)
