@@ -19,28 +19,19 @@ from bgr.learn.checkpoint import CheckpointError, file_sha256
 from bgr.learn.dagger import DAggerConfig, DAggerTrainer
 from bgr.learn.policies import load_teacher
 from bgr.learn.ppo import synergy_state
-from bgr.learn.run import parse_budget, read_config, run_until_budget, write_config
+from bgr.learn.run import RunSetup, parse_budget, read_config, run_until_budget, write_config
 from bgr.objects.library import object_set
 from bgr.robot.loader import load_robot
 from bgr.tasks.grasp_lift import GraspLiftConfig
 
 
 @dataclass(frozen=True)
-class StudentRunConfig:
+class StudentRunConfig(RunSetup):
     """What a distillation run is: the teacher file, engine, robot, objects, batch, seed, budget, DAgger settings."""
 
     teacher: str = ""                  # teacher policy file (RUN/policy.pt of `bgr train`), absolute
     teacher_sha256: str = ""           # its hash when the run started (checked again at resume)
-    backend: str = "mujoco"
-    robot: str = "default"
-    asset_dir: str | None = None
-    objects: str = "default"
-    num_envs: int = 64
-    seed: int = 0
-    threads: int = 0                   # physics threads (0: all cores)
-    torch_threads: int = 0             # learner threads (0: torch's default)
     budget: str = "1h"
-    checkpoint_minutes: float = 5.0
     dagger: DAggerConfig = field(default_factory=DAggerConfig)
 
     @classmethod

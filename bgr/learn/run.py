@@ -16,9 +16,26 @@ import json
 import math
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 from bgr.io import atomic_write_json, atomic_write_text
+
+
+@dataclass(frozen=True)
+class RunSetup:
+    """What every training run names: engine, robot, objects, batch, seed, threads, budget, checkpoint period."""
+
+    backend: str = "mujoco"
+    robot: str = "default"
+    asset_dir: str | None = None
+    objects: str = "default"
+    num_envs: int = 64
+    seed: int = 0
+    threads: int = 0                   # physics threads (0: all cores)
+    torch_threads: int = 0             # learner threads (0: torch's default)
+    budget: str = "2h"
+    checkpoint_minutes: float = 5.0
 
 
 def parse_budget(text: str) -> tuple[int | None, float | None]:

@@ -13,26 +13,16 @@ import torch
 from bgr.envs.grasp_lift import GraspLiftEnv
 from bgr.learn.models import NetworkConfig
 from bgr.learn.ppo import PPOConfig, PPOTrainer, synergy_state
-from bgr.learn.run import parse_budget, read_config, run_until_budget, write_config
+from bgr.learn.run import RunSetup, parse_budget, read_config, run_until_budget, write_config
 from bgr.objects.library import object_set
 from bgr.robot.loader import load_robot
 from bgr.tasks.grasp_lift import GraspLiftConfig, Randomization
 
 
 @dataclass(frozen=True)
-class TeacherRunConfig:
-    """What a teacher run is: engine, robot, objects, batch, seed, budget and PPO settings."""
+class TeacherRunConfig(RunSetup):
+    """What a teacher run is: the run setup, PPO settings and the task."""
 
-    backend: str = "mujoco"
-    robot: str = "default"
-    asset_dir: str | None = None
-    objects: str = "default"
-    num_envs: int = 64
-    seed: int = 0
-    threads: int = 0                   # physics threads (0: all cores)
-    torch_threads: int = 0             # learner threads (0: torch's default)
-    budget: str = "2h"
-    checkpoint_minutes: float = 5.0
     ppo: PPOConfig = field(default_factory=PPOConfig)
     task: GraspLiftConfig = field(default_factory=GraspLiftConfig)
 
