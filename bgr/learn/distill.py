@@ -19,7 +19,7 @@ from bgr.learn.checkpoint import CheckpointError, file_sha256
 from bgr.learn.dagger import DAggerConfig, DAggerTrainer
 from bgr.learn.policies import load_teacher
 from bgr.learn.ppo import synergy_state
-from bgr.learn.run import RunSetup, parse_budget, read_config, run_until_budget, write_config
+from bgr.learn.run import RunSetup, parse_budget, read_config, run_until_budget, tuples, write_config
 from bgr.objects.library import object_set
 from bgr.robot.loader import load_robot
 from bgr.tasks.grasp_lift import GraspLiftConfig
@@ -36,8 +36,8 @@ class StudentRunConfig(RunSetup):
 
     @classmethod
     def from_dict(cls, d: dict) -> StudentRunConfig:
-        dag = {k: tuple(v) if isinstance(v, list) else v for k, v in d["dagger"].items()}
-        return cls(**{**{k: v for k, v in d.items() if not k.startswith("_")}, "dagger": DAggerConfig(**dag)})
+        fields = {k: v for k, v in d.items() if not k.startswith("_")}   # "_host": provenance only
+        return cls(**{**fields, "dagger": DAggerConfig(**tuples(d["dagger"]))})
 
 
 def build_distiller(cfg: StudentRunConfig) -> DAggerTrainer:

@@ -20,13 +20,10 @@ from torchrl.envs import ExplorationType, set_exploration_type
 from bgr.learn.checkpoint import CheckpointError, load_checkpoint
 from bgr.learn.models import NetworkConfig, StudentNet, make_teacher
 from bgr.learn.ppo import synergy_from_state
+from bgr.learn.run import tuples
 from bgr.robot.spec import RobotSpec
 
 POLICY_NAMES = ("teacher", "student")
-
-
-def _network_config(d: dict) -> NetworkConfig:
-    return NetworkConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
 
 
 def _check_width(td: TensorDictBase, key: str, dim: int, who: str) -> torch.Tensor:
@@ -147,7 +144,7 @@ def _load(path, kind: str | tuple[str, ...], robot: RobotSpec) -> dict:
 
 def teacher_from_payload(payload: dict, source: str = "") -> TeacherPolicy:
     """A TeacherPolicy from a "teacher" checkpoint payload (train.teacher_policy_payload)."""
-    net = _network_config(payload["network"])
+    net = NetworkConfig(**tuples(payload["network"]))
     obs_dim, critic_dim, act_dim = int(payload["obs_dim"]), int(payload["critic_dim"]), int(payload["action_dim"])
     # The normalisers are buffers of the actor: placeholders here, overwritten by the state dict.
     placeholder = lambda d: (torch.zeros(d), torch.ones(d))

@@ -38,6 +38,11 @@ class RunSetup:
     checkpoint_minutes: float = 5.0
 
 
+def tuples(d: dict) -> dict:
+    """JSON lists back to the tuples of a frozen config dataclass (one level): config.json -> Config(**d)."""
+    return {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
+
+
 def parse_budget(text: str) -> tuple[int | None, float | None]:
     """'3h', '45m', '90s' -> (None, seconds); '5M', '2.5e6', '200k' env frames -> (frames, None)."""
     t = str(text).strip()

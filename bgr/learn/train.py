@@ -13,7 +13,7 @@ import torch
 from bgr.envs.grasp_lift import GraspLiftEnv
 from bgr.learn.models import NetworkConfig
 from bgr.learn.ppo import PPOConfig, PPOTrainer, synergy_state
-from bgr.learn.run import RunSetup, parse_budget, read_config, run_until_budget, write_config
+from bgr.learn.run import RunSetup, parse_budget, read_config, run_until_budget, tuples, write_config
 from bgr.objects.library import object_set
 from bgr.robot.loader import load_robot
 from bgr.tasks.grasp_lift import GraspLiftConfig, Randomization
@@ -29,9 +29,8 @@ class TeacherRunConfig(RunSetup):
     @classmethod
     def from_dict(cls, d: dict) -> "TeacherRunConfig":
         ppo = dict(d["ppo"])
-        ppo["network"] = NetworkConfig(**{k: tuple(v) if isinstance(v, list) else v
-                                          for k, v in ppo["network"].items()})
-        task = _tuples(dict(d["task"]))
+        ppo["network"] = NetworkConfig(**tuples(ppo["network"]))
+        task = tuples(d["task"])
         task["randomization"] = Randomization(**task["randomization"])
         fields = {k: v for k, v in d.items() if not k.startswith("_")}   # "_host": provenance only
         return cls(**{**fields, "ppo": PPOConfig(**ppo), "task": GraspLiftConfig(**task)})
@@ -97,11 +96,6 @@ def _jsonable(x):
     if isinstance(x, (list, tuple)):
         return [_jsonable(v) for v in x]
     return x.item() if hasattr(x, "item") else x
-
-
-def _tuples(d: dict) -> dict:
-    """JSON lists back to the tuples of a frozen config dataclass (one level)."""
-    return {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
 
 
 def config_from_args(args) -> TeacherRunConfig:
