@@ -28,6 +28,22 @@ def _robot_args(parser: argparse.ArgumentParser) -> None:
                         help="folder that `asset://` paths in the robot YAML refer to (else $BGR_ASSET_DIR)")
 
 
+def _perturb_arg(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--perturb", nargs="+", default=None, metavar="FIELD=VALUE",
+                        help="evaluate under a perturbation (bgr.tasks.perturbations.Perturbation fields), e.g. "
+                             "friction_factor=1.5 kp_factor=0.5 latency_steps=1; default: nominal")
+
+
+def perturbation_of(args: argparse.Namespace):
+    """The Perturbation of `--perturb` (SystemExit naming the bad item)."""
+    from bgr.tasks.perturbations import parse_perturbation
+
+    try:
+        return parse_perturbation(args.perturb or ())
+    except ValueError as err:
+        raise SystemExit(f"bgr: error: {err}") from None
+
+
 def cmd_robots_check(args: argparse.Namespace) -> int:
     from bgr.robot.loader import load_robot
     from bgr.robot.spec import RobotSpecError
@@ -178,6 +194,7 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--dynamic-episodes", type=int, default=None, help="--table2: dynamic episodes per row (default 100)")
     ev.add_argument("--cell-episodes", type=int, default=None,
                     help="--table2: workspace episodes per grid cell (default 10)")
+    _perturb_arg(ev)
     ev.add_argument("--out", type=Path, default=None,
                     help="write DIR/results.json, DIR/report.md and figures (PNG)")
     ev.set_defaults(func=cmd_eval)
@@ -192,6 +209,7 @@ def build_parser() -> argparse.ArgumentParser:
     cmp_.add_argument("--objects", default="default", help="object set name or folder; default: %(default)s")
     cmp_.add_argument("--arm", choices=("own", "timer"), default="own", help="as for `bgr eval`")
     cmp_.add_argument("--task", choices=("static", "dynamic"), default="static", help="as for `bgr eval`")
+    _perturb_arg(cmp_)
     cmp_.add_argument("--out", type=Path, default=None, help="write DIR/compare.json and DIR/compare.md")
     cmp_.set_defaults(func=cmd_compare)
 

@@ -7,6 +7,7 @@ from pathlib import Path
 from bgr.backends import available_backends
 from bgr.evaluate import evaluate
 from bgr.io import atomic_write_json, atomic_write_text
+from bgr.tasks.perturbations import Perturbation
 
 ROWS = (
     ("objects grasped", lambda s: f"{100 * s['objects_grasped']:.1f} %"),
@@ -42,21 +43,26 @@ def comparison_table(results: dict[str, dict]) -> str:
 
 def compare_backends(backends: list[str], robot="default", policy: str = "scripted", episodes: int = 50,
                      seed: int = 0, threads: int = 0, asset_dir=None, *, objects="default", arm: str | None = None,
-                     task: str = "static") -> dict[str, dict]:
-    """evaluate() on every engine with the same robot, policy, objects, protocol and seeds."""
+                     task: str = "static", perturbation: Perturbation = Perturbation()) -> dict[str, dict]:
+    """evaluate() on every engine with the same robot, policy, objects, protocol, perturbation and seeds."""
     return {b: evaluate(b, robot, policy, episodes, seed, threads=threads, asset_dir=asset_dir, progress=True,
-                        objects=objects, arm=arm, task=task)
+                        objects=objects, arm=arm, task=task, perturbation=perturbation)
             for b in backends}
 
 
 def run_compare_cli(args) -> int:
     backends = args.backends.split(",") if args.backends else available_backends()
     arm = None if args.arm == "own" else args.arm
+    from bgr.cli import perturbation_of
+
+    perturbation = perturbation_of(args)
     results = compare_backends(backends, args.robot, args.policy, args.episodes, args.seed, args.threads,
-                               args.asset_dir, objects=args.objects, arm=arm, task=args.task)
+                               args.asset_dir, objects=args.objects, arm=arm, task=args.task, perturbation=perturbation)
     first = next(iter(results.values()))
+    perturbed = "" if perturbation == Perturbation() else f", perturbation {perturbation.name}"
     title = (f"{args.policy}{'' if arm is None else ' + timer arm'} on {first['robot']}, {args.task} protocol, "
-             f"objects {args.objects}, {args.episodes} episodes, seed {args.seed}, bgr {first['bgr_version']}")
+             f"objects {args.objects}{perturbed}, {args.episodes} episodes, seed {args.seed}, "
+             f"bgr {first['bgr_version']}")
     from bgr.evaluate import command_line
 
     for r in results.values():

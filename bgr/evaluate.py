@@ -333,8 +333,10 @@ def _summary(outcomes: list[dict], *, task, backend, policy, spec, seed, protoco
 
 def eval_title(summary: dict) -> str:
     arm = "" if summary.get("arm", "own") == "own" else f" + {summary['arm']} arm"
+    name = summary.get("perturbation", {}).get("name", "nominal")
+    perturbed = "" if name == "nominal" else f", perturbation {name}"
     return (f"{summary['policy']}{arm}, {summary.get('task', 'static')} protocol, on {summary['backend']} / "
-            f"{summary['robot']}, objects {summary.get('objects', 'default')} (seed {summary['seed']})")
+            f"{summary['robot']}, objects {summary.get('objects', 'default')}{perturbed} (seed {summary['seed']})")
 
 
 def parse_grid(grid: str | None, extent: str | None) -> WorkspaceGrid:
@@ -369,6 +371,7 @@ def check_eval_args(args) -> None:
     if args.table2:
         bad = [f"--{n}" for n, default in (("task", "static"), ("arm", "own")) if getattr(args, n) != default]
         bad += ["--quality"] if args.quality else []
+        bad += ["--perturb"] if getattr(args, "perturb", None) else []
     else:
         bad = [f"--{n.replace('_', '-')}" for n in ("teacher_row", "dynamic_episodes", "cell_episodes") if given(n)]
         if args.task != "workspace":
@@ -382,6 +385,8 @@ def check_eval_args(args) -> None:
 
 
 def run_eval_cli(args) -> int:
+    from bgr.cli import perturbation_of
+
     check_eval_args(args)
     if args.table2:
         from bgr.table2 import run_table2_cli
@@ -391,7 +396,7 @@ def run_eval_cli(args) -> int:
                        args.threads, args.asset_dir, EvalProtocol(window_s=args.window), progress=True,
                        objects=args.objects, arm=None if args.arm == "own" else args.arm, task=args.task, record_quality=args.quality,
                        dynamic=DynamicProtocol(move_at_s=0.5 if args.move_at is None else args.move_at),
-                       grid=parse_grid(args.grid, args.extent))
+                       grid=parse_grid(args.grid, args.extent), perturbation=perturbation_of(args))
     summary["command"] = command_line(args)
     print(format_table(summary, eval_title(summary)))
     if summary["task"] == "workspace":

@@ -53,3 +53,21 @@ def test_eval_writes_results_with_stable_keys(tmp_path, backend):
     assert results["episodes"] == 2 and results["backend"] == backend and results["seed"] == 0
     for rate in ("objects_grasped", "per_attempt_success"):
         assert 0.0 <= results[rate] <= 1.0
+
+
+def test_eval_perturb_reaches_the_report(tmp_path):
+    out = run_cli("eval", "--backend", "mujoco", "--policy", "scripted", "--episodes", "2", "--threads", "1",
+                  "--perturb", "friction_factor=1.5", "--out", str(tmp_path))
+    assert out.returncode == 0, out.stderr
+    results = json.loads((tmp_path / "results.json").read_text())
+    assert results["perturbation"]["friction_factor"] == 1.5
+    assert "perturbation friction_factor=1.5" in out.stdout
+
+
+@pytest.mark.parametrize("args, words", [
+    (("--perturb", "friction=2"), "unknown field 'friction'"),
+    (("--table2", "--perturb", "kp_factor=2"), "--perturb does not apply with --table2"),
+])
+def test_eval_perturb_errors_name_the_problem(args, words):
+    out = run_cli("eval", "--policy", "scripted", "--episodes", "1", *args)
+    assert out.returncode != 0 and words in out.stderr

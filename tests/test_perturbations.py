@@ -20,7 +20,7 @@ from bgr.envs.grasp_lift import GraspLiftEnv
 from bgr.hand.targets import hand_targets, score_from_action
 from bgr.robot.loader import load_robot
 from bgr.tasks.grasp_lift import GraspLiftConfig, Randomization
-from bgr.tasks.perturbations import Perturbation
+from bgr.tasks.perturbations import Perturbation, parse_perturbation
 
 N = 3
 SHORT = dataclasses.replace(GraspLiftConfig(), episode_s=2.0)
@@ -374,3 +374,31 @@ def test_resume_keeps_the_latency_fifo_and_the_noise_stream(robot):
     for x, y in zip(first, second):
         for u, v in zip(x, y):
             assert torch.equal(u, v)
+
+
+# ----------------------------------------------------------------------------- --perturb FIELD=VALUE
+
+
+def test_parse_perturbation_builds_the_named_fields():
+    p = parse_perturbation(["friction_factor=1.5", "latency_steps=2", "policy_rate_hz=10"])
+    assert p == Perturbation("friction_factor=1.5 latency_steps=2 policy_rate_hz=10.0", friction_factor=1.5,
+                             latency_steps=2, policy_rate_hz=10.0)
+    assert parse_perturbation([]) == Perturbation()
+
+
+@pytest.mark.parametrize("item, words", [
+    ("friction=1.5", "unknown field 'friction'"),
+    ("friction_factor", "expected FIELD=VALUE"),
+    ("friction_factor=", "expected FIELD=VALUE"),
+    ("latency_steps=1.5", "latency_steps expects an integer"),
+    ("kp_factor=fast", "kp_factor expects a number"),
+    ("mass_factor=-1", "Perturbation.mass_factor"),
+])
+def test_parse_perturbation_names_the_bad_item(item, words):
+    with pytest.raises(ValueError, match=words.replace("(", r"\(")):
+        parse_perturbation([item])
+
+
+def test_parse_perturbation_refuses_a_field_given_twice():
+    with pytest.raises(ValueError, match="given twice"):
+        parse_perturbation(["kp_factor=2", "kp_factor=0.5"])
