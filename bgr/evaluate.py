@@ -115,12 +115,13 @@ def make_method(policy: str, spec: RobotSpec, cfg: GraspLiftConfig, arm: str | N
         return Method(dict(arm="timer", lift_delay=delay, synergy=None), cfg, scripted_policy, {})
     from bgr.learn.checkpoint import file_sha256
     from bgr.learn.policies import resolve_policy
+    from bgr.provenance import report_path
 
     learned = resolve_policy(policy, spec)
     kwargs = dict(arm="training", synergy=learned.synergy) if arm is None else \
         dict(arm="timer", lift_delay=TIMER_LIFT_DELAY_S, synergy=learned.synergy)
     return Method(kwargs, learned.task_config(cfg), learned.attach,
-                  {"checkpoint": str(learned.source), "checkpoint_sha256": file_sha256(learned.source)})
+                  {"checkpoint": report_path(learned.source), "checkpoint_sha256": file_sha256(learned.source)})
 
 
 class Progress:

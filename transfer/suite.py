@@ -7,6 +7,7 @@ import sys
 import time
 from pathlib import Path
 
+from bgr.provenance import report_path
 from bgr.robot.loader import load_robot
 from bgr.robot.spec import RobotSpec
 from bgr.tasks.evaluation import EvalProtocol
@@ -141,8 +142,8 @@ def build_report(results: list[tuple[Cell, dict]], *, subj, spec: RobotSpec, obj
     return {
         "format": REPORT_FORMAT,
         "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
-        "checkpoint": str(subj.checkpoint), "checkpoint_sha256": subj.checkpoint_sha256,
-        "robot": spec.name, "robot_yaml": str(subj.robot_yaml), "robot_yaml_sha256": subj.robot_yaml_sha256,
+        "checkpoint": report_path(subj.checkpoint), "checkpoint_sha256": subj.checkpoint_sha256,
+        "robot": spec.name, "robot_yaml": report_path(subj.robot_yaml), "robot_yaml_sha256": subj.robot_yaml_sha256,
         "robot_fingerprint": robot_fingerprint(spec),
         "objects": objects, "engines": list(engines), "quick": quick,
         "training_engine": training_engine, "training_engine_source": training_engine_source,
