@@ -15,6 +15,7 @@ import pytest
 
 from bgr.objects.spec import ObjectPart, ObjectSpec
 from bgr.scene import PhysicsSpec, SceneSpec, TableSpec
+from scene_helpers import drop_and_rest, no_joints, object_poses, tilt_deg
 
 # ----------------------------------------------------------------------------- the objects
 
@@ -112,15 +113,6 @@ def expected_mass_properties(name: str) -> tuple[float, np.ndarray, np.ndarray]:
 REST_HEIGHT = {"c_mug": MUG_H, "c_hammer": HAM_R, "c_stack": (MESH_BOX[1] - MESH_POS[2]) * STACK_SCALE}
 
 
-def _poses(positions, quat=(1.0, 0.0, 0.0, 0.0)) -> np.ndarray:
-    p = np.atleast_2d(np.asarray(positions, dtype=float))
-    return np.concatenate([p, np.tile(quat, (len(p), 1))], axis=1)
-
-
-def _none(n: int) -> np.ndarray:
-    return np.zeros((n, 0))
-
-
 def _qmul(a, b) -> np.ndarray:
     """Hamilton product of wxyz quaternions: the rotation b, then a."""
     aw, av, bw, bv = a[0], np.asarray(a[1:]), b[0], np.asarray(b[1:])
@@ -161,11 +153,11 @@ def test_compound_spins_about_its_hand_computed_centre_of_mass(backend_name, mak
     """
     _, com, _ = expected_mass_properties("c_hammer")
     b = make(backend_name, SceneSpec(robot=None, objects=(HAMMER,), physics=PhysicsSpec(gravity=(0.0, 0.0, 0.0))), 1)
-    start = _poses([(0.5, 0.0, 0.4)])
-    b.reset([0], _none(1), start)
+    start = object_poses([(0.5, 0.0, 0.4)])
+    b.reset([0], no_joints(1), start)
     w = np.array([0.0, 0.0, 3.0])
     b.apply_object_velocity([0], np.concatenate([np.cross(w, -com), w])[None])
-    b.hold(_none(1), 100)                 # 0.4 s: 1.2 rad
+    b.hold(no_joints(1), 100)                 # 0.4 s: 1.2 rad
     pose, vel = b.object_state()
     wq, x, y, z = pose[0, 3:]
     rot = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - wq * z), 2 * (x * z + wq * y)],
@@ -191,20 +183,14 @@ def test_dropped_compounds_rest_at_the_height_of_their_lowest_part(backend_name,
     objs = (MUG, HAMMER, stack)
     table = TableSpec()
     b = make(backend_name, SceneSpec(robot=None, objects=objs, table=table), 3)
-    top = table.top_center[2]
-    start = [(0.4, -0.2, top + REST_HEIGHT[o.name] + 0.015) for o in objs]
-    start = [(0.4 + 0.15 * i, -0.2 + 0.2 * i, z) for i, (_, _, z) in enumerate(start)]
-    b.reset(np.arange(3), _none(3), _poses(start))
-    b.hold(_none(3), 375)                 # 1.5 s
-    pose, vel = b.object_state()
-    err = {o.name: pose[i, 2] - (top + REST_HEIGHT[o.name]) for i, o in enumerate(objs)}
+    xy = [(0.4 + 0.15 * i, -0.2 + 0.2 * i) for i in range(3)]
+    err, pose, vel = drop_and_rest(b, objs, xy, REST_HEIGHT, table.top_center[2], lift=0.015)   # 1.5 s
     measure("compound rest height err (mm) mug/hammer/stack", " / ".join(f"{v * 1e3:+.2f}" for v in err.values()))
     assert not b.faults().any()
     for i, o in enumerate(objs):
         assert abs(err[o.name]) < 2e-3, f"{o.name}: rests {err[o.name] * 1e3:+.2f} mm from the hand rest height"
         assert np.linalg.norm(vel[i, :3]) < 5e-3, f"{o.name}: still moving at {vel[i, :3]} m/s"
-        w, x, y, z = pose[i, 3:] / np.linalg.norm(pose[i, 3:])
-        assert 1 - 2 * (x * x + y * y) > math.cos(math.radians(1.0)), f"{o.name}: tilted, quat {pose[i, 3:]}"
+        assert tilt_deg(pose[i, 3:]) < 1.0, f"{o.name}: tilted, quat {pose[i, 3:]}"
 
 
 # PhysX's TGS solver lets a multi-shape body whose shapes carry unequal loads creep (it yaws and slides
@@ -227,11 +213,11 @@ def _incline(make, backend_name: str, offset_deg: float, mu: float, across: bool
     if across:
         q = _qmul(q, np.array([math.cos(math.pi / 4), 0.0, 0.0, math.sin(math.pi / 4)]))
     pos = np.asarray(table.top_center) - 0.2 * down + (HAM_R + 1e-4) * n
-    b.reset([0], _none(1), _poses([pos], q))
-    b.hold(_none(1), 50)
+    b.reset([0], no_joints(1), object_poses([pos], q))
+    b.hold(no_joints(1), 50)
     s = [float(b.object_state()[0][0, :3] @ down)]
     for _ in range(25):
-        b.hold(_none(1), 10)
+        b.hold(no_joints(1), 10)
         s.append(float(b.object_state()[0][0, :3] @ down))
     assert not b.faults().any()
     t = np.arange(len(s)) * 10 * b.dt

@@ -11,6 +11,7 @@ import numpy as np
 
 from bgr.objects.spec import ObjectSpec
 from bgr.scene import SceneSpec, TableSpec
+from scene_helpers import no_joints
 
 G = 9.81
 BOX = ObjectSpec("pose_box", "box", (0.03, 0.02, 0.025), mass=0.2)
@@ -21,20 +22,16 @@ def _pose(pos, quat=(1.0, 0.0, 0.0, 0.0)) -> np.ndarray:
     return np.concatenate([np.asarray(pos, float), np.asarray(quat, float)])
 
 
-def _none(n: int) -> np.ndarray:
-    return np.zeros((n, 0))
-
-
 def test_set_object_pose_teleports_at_rest_then_physics_resumes(backend_name, make, measure):
     """Moving objects are teleported (pose exact, velocity 0); a world not named keeps its state; fall and rest follow."""
     table = TableSpec()
     top = table.top_center[2]
     b = make(backend_name, SceneSpec(robot=None, objects=(BOX, SPHERE, SPHERE), table=table), 3)
     start = np.stack([_pose((0.45, -0.2, top + 0.025)), _pose((0.55, 0.0, top + 0.2)), _pose((0.65, 0.2, top + 0.03))])
-    b.reset(np.arange(3), _none(3), start)
+    b.reset(np.arange(3), no_joints(3), start)
     b.apply_object_velocity([0, 1, 2], np.array([[0.3, 0.0, 0.2, 0.0, 0.0, 1.0], [0.0, 0.2, 0.0, 2.0, 0.0, 0.0],
                                                  [0.0, 0.0, 0.5, 0.0, 0.0, 0.0]]))
-    b.hold(_none(3), 10)                     # all three in motion
+    b.hold(no_joints(3), 10)                     # all three in motion
     before_pose, before_vel = b.object_state()
     assert np.linalg.norm(before_vel, axis=1).min() > 0.05
 
@@ -60,7 +57,7 @@ def test_set_object_pose_teleports_at_rest_then_physics_resumes(backend_name, ma
 
     # Physics after the teleport: world 1 falls freely from rest, world 0 rests where it was put.
     nstep = 40
-    b.hold(_none(3), nstep)
+    b.hold(no_joints(3), nstep)
     t = nstep * b.dt
     pose2, vel2 = b.object_state()
     fall = expect[1, 2] - pose2[1, 2]

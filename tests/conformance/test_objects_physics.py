@@ -13,20 +13,9 @@ import pytest
 
 from bgr.objects.spec import ObjectSpec
 from bgr.scene import PhysicsSpec, SceneSpec, TableSpec
+from scene_helpers import drop_and_rest, no_joints, object_poses, tilt_deg
 
 ZERO_G = PhysicsSpec(gravity=(0.0, 0.0, 0.0))
-
-
-def _poses(positions, quats=None) -> np.ndarray:
-    p = np.atleast_2d(np.asarray(positions, dtype=float))
-    out = np.zeros((len(p), 7))
-    out[:, :3] = p
-    out[:, 3:] = [1.0, 0.0, 0.0, 0.0] if quats is None else quats
-    return out
-
-
-def _none(n: int) -> np.ndarray:
-    return np.zeros((n, 0))
 
 
 # ----------------------------------------------------------------------------- incline
@@ -53,11 +42,11 @@ def _slide(make, backend_name: str, pitch: float, mu: float) -> tuple[float, flo
     down = np.array([math.cos(pitch), 0.0, -math.sin(pitch)])      # downhill along the surface
     pos = np.asarray(table.top_center) - 0.2 * down + INCLINE_BOX.size[2] * n
     quat = [math.cos(pitch / 2), 0.0, math.sin(pitch / 2), 0.0]
-    b.reset([0], _none(1), _poses(pos, quat))
-    b.hold(_none(1), 50)
+    b.reset([0], no_joints(1), object_poses(pos, quat))
+    b.hold(no_joints(1), 50)
     s = [float(b.object_state()[0][0, :3] @ down)]
     for _ in range(25):
-        b.hold(_none(1), 10)
+        b.hold(no_joints(1), 10)
         s.append(float(b.object_state()[0][0, :3] @ down))
     assert not b.faults().any()
     t = np.arange(len(s)) * 10 * b.dt
@@ -109,23 +98,15 @@ def test_dropped_objects_rest_at_their_half_height(backend_name, make, measure):
     """Box, sphere and upright cylinder dropped from 2 cm come to rest with the origin at half height (2 mm)."""
     table = TableSpec()
     b = make(backend_name, SceneSpec(robot=None, objects=DROP_OBJECTS, table=table), 3)
-    top = table.top_center[2]
     xy = [(0.45, -0.2), (0.55, 0.0), (0.65, 0.2)]
-    start = [(x, y, top + HALF_HEIGHT[o.name] + 0.02) for (x, y), o in zip(xy, DROP_OBJECTS)]
-    b.reset(np.arange(3), _none(3), _poses(start))
-    b.hold(_none(3), 375)     # 1.5 s
-    pose, vel = b.object_state()
-    err = {o.name: pose[i, 2] - (top + HALF_HEIGHT[o.name]) for i, o in enumerate(DROP_OBJECTS)}
+    err, pose, vel = drop_and_rest(b, DROP_OBJECTS, xy, HALF_HEIGHT, table.top_center[2], lift=0.02)   # 1.5 s
     measure("rest height error (mm) box/sphere/cyl", " / ".join(f"{v * 1e3:+.2f}" for v in err.values()))
     assert not b.faults().any()
     for i, o in enumerate(DROP_OBJECTS):
         assert abs(err[o.name]) < 2e-3, f"{o.name}: rests {err[o.name] * 1e3:+.2f} mm from its half height"
         assert np.linalg.norm(vel[i, :3]) < 5e-3, f"{o.name}: still moving at {vel[i, :3]} m/s"
-    # Box and cylinder stay upright (their z axis stays vertical).
-    for i in (0, 2):
-        w, x, y, z = pose[i, 3:] / np.linalg.norm(pose[i, 3:])
-        zz = 1 - 2 * (x * x + y * y)
-        assert zz > math.cos(math.radians(1.0)), f"{DROP_OBJECTS[i].name}: tilted by {math.degrees(math.acos(min(zz, 1))):.2f} deg"
+    for i in (0, 2):     # box and cylinder stay upright
+        assert tilt_deg(pose[i, 3:]) < 1.0, f"{DROP_OBJECTS[i].name}: tilted by {tilt_deg(pose[i, 3:]):.2f} deg"
 
 
 # ----------------------------------------------------------------------------- mass and inertia
@@ -169,7 +150,7 @@ def test_object_mass_and_inertia_read_back_match_closed_forms(backend_name, make
     """object_mass / object_inertia equal the solid closed forms, also after set_object_mass and set_object(scale)."""
     n = len(INERTIA_OBJECTS)
     b = make(backend_name, SceneSpec(robot=None, objects=INERTIA_OBJECTS), n)
-    b.reset(np.arange(n), _none(n), _poses([(0.3 + 0.1 * i, 0.0, 0.1) for i in range(n)]))
+    b.reset(np.arange(n), no_joints(n), object_poses([(0.3 + 0.1 * i, 0.0, 0.1) for i in range(n)]))
     mass, inertia = b.object_mass(), b.object_inertia()
     assert mass.shape == (n,) and inertia.shape == (n, 3)
     expect_m = np.array([o.mass for o in INERTIA_OBJECTS])
@@ -183,7 +164,7 @@ def test_object_mass_and_inertia_read_back_match_closed_forms(backend_name, make
     # Mass edit: inertia scales with mass. Scale edit: mass with s^3, inertia with s^5 (same shape, same density).
     b.set_object_mass([0], [0.6])
     b.set_object([1], [1], scale=[1.5])
-    b.reset([1], _none(1), _poses([(0.4, 0.0, 0.2)]))
+    b.reset([1], no_joints(1), object_poses([(0.4, 0.0, 0.2)]))
     mass, inertia = b.object_mass(), b.object_inertia()
     np.testing.assert_allclose(mass[:2], [0.6, INERTIA_OBJECTS[1].mass * 1.5**3], rtol=1e-5)
     np.testing.assert_allclose(np.sort(inertia[0]), np.sort(expect_i[0]) * 2.0, rtol=1e-3)
@@ -204,8 +185,8 @@ KICK_OBJECTS = (
 def test_velocity_disturbance_gives_the_commanded_velocity(backend_name, make, measure):
     """apply_object_velocity adds exactly its delta; in zero gravity the object then flies at it (free flight)."""
     b = make(backend_name, SceneSpec(robot=None, objects=KICK_OBJECTS, physics=ZERO_G), 3)
-    start = _poses([(0.4, -0.2, 0.3), (0.55, 0.0, 0.3), (0.7, 0.2, 0.3)])
-    b.reset(np.arange(3), _none(3), start)
+    start = object_poses([(0.4, -0.2, 0.3), (0.55, 0.0, 0.3), (0.7, 0.2, 0.3)])
+    b.reset(np.arange(3), no_joints(3), start)
     kick_sphere = np.array([0.2, -0.1, 0.05, 1.0, -2.0, 0.5])
     kick_box = np.array([-0.1, 0.15, 0.1, 0.0, 0.0, 0.0])
     b.apply_object_velocity(np.array([0, 1]), np.stack([kick_sphere, kick_box]))
@@ -215,7 +196,7 @@ def test_velocity_disturbance_gives_the_commanded_velocity(backend_name, make, m
     np.testing.assert_allclose(vel[2], 0.0, atol=1e-9)
 
     nstep = 50
-    b.hold(_none(3), nstep)
+    b.hold(no_joints(3), nstep)
     t = nstep * b.dt
     pose, vel = b.object_state()
     err_v = np.abs(vel[:2] - np.stack([kick_sphere, kick_box])).max()
