@@ -28,7 +28,7 @@ from bgr.objects.spec import ObjectSpec
 from bgr.robot.loader import load_robot
 from bgr.robot.spec import RobotSpec
 from bgr.tasks.evaluation import EpisodeTracker, EvalProtocol, format_table, protocol_dict, summarize
-from bgr.tasks.grasp_lift import EpisodeDraw, GraspLiftConfig, Randomization, draw_episodes
+from bgr.tasks.grasp_lift import GraspLiftConfig, Randomization, draw_episodes
 from bgr.tasks.perturbations import Perturbation
 from bgr.tasks.protocols import (TASKS, DynamicProtocol, EpisodePlan, WorkspaceGrid, chunks, draw_move,
                                  dynamic_objects, episode_rng, static_plan, workspace_plan, workspace_figures)
@@ -72,27 +72,6 @@ def resolve_objects(objects) -> tuple[str, tuple[ObjectSpec, ...]]:
     if not specs or not all(isinstance(o, ObjectSpec) for o in specs):
         raise TypeError("objects: expected a set name, a folder, or a non-empty tuple of ObjectSpec")
     return f"custom ({len(specs)} objects)", specs
-
-
-class PlannedEnv(GraspLiftEnv):
-    """GraspLiftEnv whose resets take the draws the evaluation planned for each world (per-episode seeds)."""
-
-    def __init__(self, *args, **kwargs):
-        super().__init__(*args, **kwargs)
-        self._planned: dict[int, EpisodeDraw] = {}
-
-    def plan(self, ids, draws: list[EpisodeDraw]) -> None:
-        """The draws (one single-episode EpisodeDraw per id) the next reset of worlds `ids` uses."""
-        for i, d in zip(np.asarray(ids).tolist(), draws):
-            self._planned[i] = d
-
-    def _draw(self, ids: np.ndarray) -> EpisodeDraw:
-        missing = [int(i) for i in ids if int(i) not in self._planned]
-        if missing:
-            raise RuntimeError(f"PlannedEnv: worlds {missing} were reset without a planned episode")
-        rows = [self._planned.pop(int(i)) for i in ids]
-        self._episodes_started += len(ids)
-        return EpisodeDraw(**{f.name: np.concatenate([getattr(r, f.name) for r in rows]) for f in fields(EpisodeDraw)})
 
 
 @dataclass
@@ -144,7 +123,7 @@ class Progress:
               file=sys.stderr, flush=True)
 
 
-def _run_chunk(env: PlannedEnv, policy, plan: EpisodePlan, rows: np.ndarray, local: dict, names: list[str],
+def _run_chunk(env: GraspLiftEnv, policy, plan: EpisodePlan, rows: np.ndarray, local: dict, names: list[str],
                cfg: GraspLiftConfig, seed: int, protocol: EvalProtocol, dynamic: DynamicProtocol | None,
                recorder, progress: Progress, done_before: int) -> tuple[list[dict], int]:
     """Stream plan rows `rows` through the worlds of `env`: one outcome dict per row (row order), world steps run."""
@@ -167,7 +146,7 @@ def _run_chunk(env: PlannedEnv, policy, plan: EpisodePlan, rows: np.ndarray, loc
             c = replace(cfg, spawn_x=tuple(plan.spawn_x[r]), spawn_y=tuple(plan.spawn_y[r]))
             draws.append(draw_episodes(episode_rng(seed, plan.draw_key[r]), 1, len(env.scene.objects), c,
                                        np.array([local[int(plan.object_index[r])]])))
-        env.plan(ids, draws)
+        env.plan_episodes(ids, draws)
 
     def started(ids: np.ndarray) -> None:
         tracker.reset(ids)
@@ -276,7 +255,7 @@ def evaluate(backend: str, robot: str | RobotSpec = "default", policy: str = "sc
     for rows in chunks(plan, max_objects):
         used = sorted(set(plan.object_index[rows].tolist()))
         local = {k: j for j, k in enumerate(used)}
-        env = PlannedEnv(backend, spec, tuple(specs[k] for k in used), num_envs=min(n, len(rows)), config=cfg,
+        env = GraspLiftEnv(backend, spec, tuple(specs[k] for k in used), num_envs=min(n, len(rows)), config=cfg,
                          seed=seed, num_threads=threads, **env_kwargs)
         try:
             env.set_seed(seed + int(rows[0]))     # the env's own stream (disturbances, encoder noise) per chunk

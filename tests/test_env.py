@@ -92,3 +92,23 @@ def test_episode_truncates_at_ten_seconds():
         assert bool(last["done"].all())
     finally:
         e.close()
+
+
+def test_planned_episodes_start_exactly_as_planned_and_unplanned_resets_are_refused():
+    import numpy as np
+
+    from bgr.tasks.grasp_lift import draw_episodes
+
+    e = GraspLiftEnv("mujoco", num_envs=2, seed=0, num_threads=1)
+    try:
+        k = len(e.scene.objects)
+        draws = [draw_episodes(np.random.default_rng([7, i]), 1, k, e.cfg, np.array([i + 1])) for i in range(2)]
+        e.plan_episodes([1, 0], draws)              # world 1 gets draws[0], world 0 draws[1]
+        e.reset()
+        pose, _ = e.backend.object_state()
+        np.testing.assert_allclose(pose[1, :2], draws[0].object_xy[0], atol=1e-9)
+        np.testing.assert_allclose(pose[0, :2], draws[1].object_xy[0], atol=1e-9)
+        with pytest.raises(RuntimeError, match=r"worlds \[0, 1\] were reset without a planned episode"):
+            e.reset()
+    finally:
+        e.close()

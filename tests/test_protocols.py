@@ -195,7 +195,7 @@ def test_dynamic_move_really_moves_the_object_and_the_reach_target_follows():
 
 def test_scripted_and_timer_arm_runs_end_to_end_with_reports(tmp_path):
     from bgr.evaluate import evaluate
-    from bgr.learn.policies import resolve_policy, shipped_policy_path
+    from bgr.learn.policies import shipped_policy_path
     from bgr.report import write_report
     from bgr.robot.loader import load_robot
 
@@ -217,7 +217,7 @@ def test_scripted_and_timer_arm_runs_end_to_end_with_reports(tmp_path):
     assert scripted["objects_grasped"] > 0                           # the scripted closure holds the cube here
     path = shipped_policy_path("student", spec)
     assert timer["checkpoint_sha256"] == hashlib.sha256(path.read_bytes()).hexdigest()
-    assert resolve_policy("student", spec).source == timer["checkpoint"]
+    assert timer["checkpoint"] == "bgr/policies/bgr-default/student.pt"     # cited from the package root
     written = write_report(tmp_path, timer)
     assert {p.name for p in written} == {"results.json", "report.md", "per_object.png"}
     res = json.loads((tmp_path / "results.json").read_text())

@@ -12,7 +12,7 @@ changes the policy rate; `Perturbation()` leaves every number of the nominal tas
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 import torch
@@ -158,6 +158,7 @@ class GraspLiftEnv(EnvBase):
         self.num_envs = num_envs
         self.object_sequence = None if object_sequence is None else np.asarray(object_sequence, dtype=np.int64)
         self._episodes_started = 0
+        self._planned: dict[int, EpisodeDraw] | None = None   # see plan_episodes
         hand = self.robot.hand
         self.n_hand = hand.group.dof
         if isinstance(synergy, str) and synergy != "robot":
@@ -292,7 +293,27 @@ class GraspLiftEnv(EnvBase):
         return hq + self.encoder_error if self.perturbation.encoder_error else hq
 
     # ------------------------------------------------------------------ reset
+    def plan_episodes(self, ids, draws: list[EpisodeDraw]) -> None:
+        """Fix the episodes that the next reset of worlds `ids` starts (one single-episode EpisodeDraw each).
+
+        Evaluation gives every episode its own seeded draw this way. Once an env has a plan, resetting
+        a world without one is an error: an evaluation episode must never fall back to a random draw.
+        """
+        if self._planned is None:
+            self._planned = {}
+        for i, d in zip(np.asarray(ids).tolist(), draws):
+            self._planned[int(i)] = d
+
     def _draw(self, ids: np.ndarray) -> EpisodeDraw:
+        if self._planned is not None:
+            missing = [int(i) for i in ids if int(i) not in self._planned]
+            if missing:
+                raise RuntimeError(f"GraspLiftEnv: worlds {missing} were reset without a planned episode "
+                                   "(plan_episodes)")
+            rows = [self._planned.pop(int(i)) for i in ids]
+            self._episodes_started += len(ids)
+            return EpisodeDraw(**{f.name: np.concatenate([getattr(r, f.name) for r in rows])
+                                  for f in fields(EpisodeDraw)})
         fixed = None
         if self.object_sequence is not None:
             k = self._episodes_started + np.arange(len(ids))
