@@ -51,10 +51,11 @@ def compare_backends(backends: list[str], robot="default", policy: str = "script
 
 
 def run_compare_cli(args) -> int:
+    from bgr.cli import perturbation_of
+    from bgr.evaluate import command_line
+
     backends = args.backends.split(",") if args.backends else available_backends()
     arm = None if args.arm == "own" else args.arm
-    from bgr.cli import perturbation_of
-
     perturbation = perturbation_of(args)
     results = compare_backends(backends, args.robot, args.policy, args.episodes, args.seed, args.threads,
                                args.asset_dir, objects=args.objects, arm=arm, task=args.task, perturbation=perturbation)
@@ -63,8 +64,6 @@ def run_compare_cli(args) -> int:
     title = (f"{args.policy}{'' if arm is None else ' + timer arm'} on {first['robot']}, {args.task} protocol, "
              f"objects {args.objects}{perturbed}, {args.episodes} episodes, seed {args.seed}, "
              f"bgr {first['bgr_version']}")
-    from bgr.evaluate import command_line
-
     for r in results.values():
         r["command"] = command_line(args, "compare-backends")
     print(title)
