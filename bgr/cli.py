@@ -102,6 +102,9 @@ def cmd_train(args: argparse.Namespace) -> int:
     if args.resume is not None and args.beta is not None:
         raise SystemExit(f"bgr train: error: --beta cannot change the action space of the run in {args.resume} "
                          "(its beta is in RUN/config.json); start a new run with --out instead")
+    if args.resume is not None and args.randomize:
+        raise SystemExit(f"bgr train: error: --randomize cannot change the task of the run in {args.resume} "
+                         "(its ranges are in RUN/config.json); start a new run with --out instead")
     try:
         cfg = config_from_args(args) if args.resume is None else None
     except ValueError as err:
@@ -244,6 +247,9 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--beta", type=float, default=None,
                        help="synergy blending of Eq. 1 in [0, 1] (0: joint space, 1: on the PCA manifold); "
                             "default 0.5; stored in RUN/config.json and the policy, kept on --resume")
+    train.add_argument("--randomize", nargs="+", default=None, metavar="FIELD=VALUES",
+                       help="change domain-randomisation ranges (bgr.tasks.grasp_lift.Randomization fields), e.g. "
+                            "object_friction=0.4,1.2; stored in RUN/config.json, kept on --resume")
     train.add_argument("--checkpoint-minutes", type=float, default=5.0, help="checkpoint period; default: %(default)s")
     train.add_argument("--out", type=Path, default=None, help="run folder (default: runs/teacher-DATE)")
     train.add_argument("--resume", type=Path, default=None, help="continue the run in this folder exactly")

@@ -6,7 +6,7 @@ object's estimated position, engages the hand, and lifts when the grasp score sa
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
@@ -37,6 +37,56 @@ class Randomization:
     def none(cls) -> "Randomization":
         """No randomisation at all: nominal objects, gains and offsets (evaluation, tests)."""
         return cls((1.0, 1.0), (1.0, 1.0), (1.0,), (0.0, 0.0), (0.0, 0.0, 0.0), (1.0, 1.0), (1.0, 1.0), 0.0, 0.0)
+
+
+_RANGES = ("object_mass_factor", "object_friction", "object_yaw", "hand_v_max_factor", "hand_gain_factor")
+_POSITIVE = ("object_mass_factor", "object_friction", "hand_v_max_factor", "hand_gain_factor")
+
+
+def parse_randomization(items, base: Randomization | None = None) -> Randomization:
+    """`base` (default: the training ranges) with `FIELD=VALUES` items applied (`bgr train --randomize`).
+
+    Ranges take LO,HI (e.g. object_friction=0.4,1.2), object_scales one or more scales,
+    palm_offset_xyz three half-widths in m, the disturbance fields one number.
+    """
+    base = Randomization() if base is None else base
+    known = [f.name for f in fields(Randomization)]
+    changes: dict = {}
+    for item in items or ():
+        key, sep, text = str(item).partition("=")
+        key = key.strip()
+        if not sep or not key or not text.strip():
+            raise ValueError(f"--randomize {item!r}: expected FIELD=VALUES, e.g. object_friction=0.4,1.2")
+        if key not in known:
+            raise ValueError(f"--randomize {item!r}: unknown field {key!r}; expected one of {', '.join(known)}")
+        if key in changes:
+            raise ValueError(f"--randomize: field {key!r} given twice")
+        try:
+            values = tuple(float(v) for v in text.split(","))
+        except ValueError:
+            raise ValueError(f"--randomize {item!r}: expected comma-separated numbers, got {text!r}") from None
+        if not all(np.isfinite(values)):
+            raise ValueError(f"--randomize {item!r}: values must be finite")
+        if key in _RANGES:
+            if len(values) != 2 or values[0] > values[1]:
+                raise ValueError(f"--randomize {item!r}: {key} expects LO,HI with LO <= HI")
+            if key in _POSITIVE and values[0] <= 0:
+                raise ValueError(f"--randomize {item!r}: {key} is a factor; expected LO > 0")
+            changes[key] = values
+        elif key == "object_scales":
+            if not values or min(values) <= 0:
+                raise ValueError(f"--randomize {item!r}: object_scales expects one or more scales > 0")
+            changes[key] = values
+        elif key == "palm_offset_xyz":
+            if len(values) != 3 or min(values) < 0:
+                raise ValueError(f"--randomize {item!r}: palm_offset_xyz expects three half-widths >= 0 (m)")
+            changes[key] = values
+        else:
+            if len(values) != 1 or values[0] < 0 or (key == "disturbance_probability" and values[0] > 1):
+                raise ValueError(f"--randomize {item!r}: {key} expects one number "
+                                 f"{'in [0, 1]' if key == 'disturbance_probability' else '>= 0'}")
+            changes[key] = values[0]
+    return replace(base, **changes)
 
 
 @dataclass(frozen=True)

@@ -16,7 +16,7 @@ from bgr.learn.ppo import PPOConfig, PPOTrainer, synergy_state
 from bgr.learn.run import RunSetup, parse_budget, read_config, run_until_budget, tuples, write_config
 from bgr.objects.library import object_set
 from bgr.robot.loader import load_robot
-from bgr.tasks.grasp_lift import GraspLiftConfig, Randomization
+from bgr.tasks.grasp_lift import GraspLiftConfig, Randomization, parse_randomization
 
 
 @dataclass(frozen=True)
@@ -31,7 +31,7 @@ class TeacherRunConfig(RunSetup):
         ppo = dict(d["ppo"])
         ppo["network"] = NetworkConfig(**tuples(ppo["network"]))
         task = tuples(d["task"])
-        task["randomization"] = Randomization(**task["randomization"])
+        task["randomization"] = Randomization(**tuples(task["randomization"]))
         fields = {k: v for k, v in d.items() if not k.startswith("_")}   # "_host": provenance only
         return cls(**{**fields, "ppo": PPOConfig(**ppo), "task": GraspLiftConfig(**task)})
 
@@ -115,6 +115,8 @@ def config_from_args(args) -> TeacherRunConfig:
     task = GraspLiftConfig()
     if getattr(args, "beta", None) is not None:
         task = dataclasses.replace(task, beta=check_beta(args.beta))
+    if getattr(args, "randomize", None):
+        task = dataclasses.replace(task, randomization=parse_randomization(args.randomize, task.randomization))
     return TeacherRunConfig(backend=args.backend, robot=args.robot,
                             asset_dir=None if args.asset_dir is None else str(args.asset_dir), objects=args.objects,
                             num_envs=args.num_envs, seed=args.seed, threads=args.threads,
