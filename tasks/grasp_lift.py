@@ -12,6 +12,7 @@ import numpy as np
 
 from bgr.geometry import quat_apply
 from bgr.scene import SceneSpec
+from bgr.tasks.assignments import parse_assignments
 
 # What the blind student sees besides H frames of hand q (the paper's Table III block):
 # "q_cmd": q - q_cmd (the velocity-field command, Eq. 4; the shipped student), "q_tgt": q - q_tgt
@@ -50,17 +51,10 @@ def parse_randomization(items, base: Randomization | None = None) -> Randomizati
     palm_offset_xyz three half-widths in m, the disturbance fields one number.
     """
     base = Randomization() if base is None else base
-    known = [f.name for f in fields(Randomization)]
+    texts = parse_assignments(items, [f.name for f in fields(Randomization)], "--randomize", "object_friction=0.4,1.2")
     changes: dict = {}
-    for item in items or ():
-        key, sep, text = str(item).partition("=")
-        key = key.strip()
-        if not sep or not key or not text.strip():
-            raise ValueError(f"--randomize {item!r}: expected FIELD=VALUES, e.g. object_friction=0.4,1.2")
-        if key not in known:
-            raise ValueError(f"--randomize {item!r}: unknown field {key!r}; expected one of {', '.join(known)}")
-        if key in changes:
-            raise ValueError(f"--randomize: field {key!r} given twice")
+    for key, text in texts.items():
+        item = f"{key}={text}"
         try:
             values = tuple(float(v) for v in text.split(","))
         except ValueError:

@@ -9,6 +9,8 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, fields
 
+from bgr.tasks.assignments import parse_assignments
+
 _FACTORS = ("kp_factor", "kd_factor", "v_max_factor", "friction_factor", "mass_factor")
 
 
@@ -76,20 +78,12 @@ def parse_perturbation(items: list[str] | tuple[str, ...]) -> Perturbation:
     Each FIELD is a Perturbation field other than `name`; the name is the items joined by spaces, so
     reports say what was changed. No items: the nominal evaluation.
     """
-    if not items:
+    known = [f.name for f in fields(Perturbation) if f.name != "name"]
+    texts = parse_assignments(items, known, "--perturb", "friction_factor=1.5")
+    if not texts:
         return Perturbation()
-    known = {f.name: f for f in fields(Perturbation) if f.name != "name"}
     values: dict[str, float | int | None] = {}
-    for item in items:
-        key, sep, text = str(item).partition("=")
-        key = key.strip()
-        if not sep or not key or not text.strip():
-            raise ValueError(f"--perturb {item!r}: expected FIELD=VALUE, e.g. friction_factor=1.5")
-        if key not in known:
-            raise ValueError(f"--perturb {item!r}: unknown field {key!r}; expected one of {', '.join(known)}")
-        if key in values:
-            raise ValueError(f"--perturb: field {key!r} given twice")
-        text = text.strip()
+    for key, text in texts.items():
         if key == "policy_rate_hz" and text.lower() == "none":
             values[key] = None
             continue
@@ -97,5 +91,5 @@ def parse_perturbation(items: list[str] | tuple[str, ...]) -> Perturbation:
             values[key] = int(text) if key == "latency_steps" else float(text)
         except ValueError:
             kind = "an integer" if key == "latency_steps" else "a number"
-            raise ValueError(f"--perturb {item!r}: {key} expects {kind}, got {text!r}") from None
+            raise ValueError(f"--perturb {key}={text}: {key} expects {kind}, got {text!r}") from None
     return Perturbation(" ".join(f"{k}={v}" for k, v in values.items()), **values)

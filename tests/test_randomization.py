@@ -22,7 +22,7 @@ def test_parse_randomization_changes_only_the_named_fields():
     ("palm_offset_xyz=0.01,0.01", "three half-widths"),
     ("disturbance_probability=2", "in [0, 1]"),
     ("object_scales=a", "comma-separated numbers"),
-    ("object_friction", "FIELD=VALUES"),
+    ("object_friction", "FIELD=VALUE"),
 ])
 def test_parse_randomization_names_the_bad_item(item, words):
     with pytest.raises(ValueError) as err:
