@@ -8,6 +8,7 @@ from importlib import metadata
 from pathlib import Path
 
 from bgr.learn.checkpoint import file_sha256
+from bgr.provenance import report_path
 from bgr.robot.loader import load_robot, resolve_robot
 from bgr.robot.spec import RobotSpec
 
@@ -61,7 +62,7 @@ def training_engine_of(checkpoint: Path) -> tuple[str | None, str]:
             except (json.JSONDecodeError, AttributeError):
                 continue
             if isinstance(backend, str) and backend:
-                return backend, str(cfg)
+                return backend, report_path(cfg)
     return None, "no run config next to the checkpoint"
 
 
