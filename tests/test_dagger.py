@@ -338,3 +338,26 @@ def test_distilled_student_records_and_restores_its_observation_mode(teacher_fil
     with pytest.raises(ValueError, match="width"):
         wrong = 2 * H * n if mode == "q" else H * n            # another mode's observation is refused
         student.act(TensorDict({"student_observation": torch.zeros(2, wrong)}, batch_size=[2]))
+
+
+def test_distill_randomize_is_stored_used_and_kept_on_resume(teacher_file, robot, tmp_path):
+    """`bgr distill --randomize`: the ranges reach the DAgger env, config.json and a resumed run."""
+    from bgr.cli import build_parser, main
+    from bgr.learn.distill import build_distiller, config_from_args
+    from bgr.learn.distill_cli import cmd_distill
+
+    args = build_parser().parse_args(["distill", "--teacher", str(teacher_file), "--randomize", "object_friction=0.4,1.2"])
+    assert config_from_args(args).randomization.object_friction == (0.4, 1.2)
+    cfg = dataclasses.replace(run_cfg(teacher_file, str(4 * 6)), randomization=config_from_args(args).randomization)
+    run = distill_student(cfg, out=tmp_path / "run")
+    assert read_config(run)["randomization"]["object_friction"] == [0.4, 1.2]
+    trainer = build_distiller(StudentRunConfig.from_dict(read_config(run)))          # what --resume rebuilds
+    try:
+        assert trainer.base_env.cfg.randomization.object_friction == (0.4, 1.2)
+    finally:
+        trainer.base_env.close()
+    with pytest.raises(SystemExit, match="--randomize cannot change"):
+        cmd_distill(build_parser().parse_args(["distill", "--resume", str(run), "--randomize", "object_friction=1,2"]))
+    with pytest.raises(SystemExit, match="unknown field"):
+        main(["distill", "--teacher", str(teacher_file), "--randomize", "friction=1,2", "--out", str(tmp_path / "bad")])
+    assert not (tmp_path / "bad").exists()

@@ -22,7 +22,7 @@ from bgr.learn.ppo import synergy_state
 from bgr.learn.run import RunSetup, parse_budget, read_config, run_until_budget, tuples, write_config
 from bgr.objects.library import object_set
 from bgr.robot.loader import load_robot
-from bgr.tasks.grasp_lift import STUDENT_OBS, GraspLiftConfig
+from bgr.tasks.grasp_lift import STUDENT_OBS, GraspLiftConfig, Randomization, parse_randomization
 
 
 @dataclass(frozen=True)
@@ -36,6 +36,9 @@ class StudentRunConfig(RunSetup):
     # Student observation (Table III): "q_cmd" (q, q - q_cmd), "q_tgt" (q, q - q_tgt) or "q" (q alone).
     # Runs from before the field existed were "q_cmd", the default.
     student_obs: str = "q_cmd"
+    # Domain randomisation of the DAgger rollouts (`--randomize`); runs from before the field existed
+    # used the defaults.
+    randomization: Randomization = field(default_factory=Randomization)
 
     def __post_init__(self) -> None:
         if self.student_obs not in STUDENT_OBS:
@@ -44,7 +47,10 @@ class StudentRunConfig(RunSetup):
     @classmethod
     def from_dict(cls, d: dict) -> StudentRunConfig:
         fields = {k: v for k, v in d.items() if not k.startswith("_")}   # "_host": provenance only
-        return cls(**{**fields, "dagger": DAggerConfig(**tuples(d["dagger"]))})
+        fields["dagger"] = DAggerConfig(**tuples(d["dagger"]))
+        if "randomization" in d:
+            fields["randomization"] = Randomization(**tuples(d["randomization"]))
+        return cls(**fields)
 
 
 def build_distiller(cfg: StudentRunConfig) -> DAggerTrainer:
@@ -56,7 +62,8 @@ def build_distiller(cfg: StudentRunConfig) -> DAggerTrainer:
         torch.set_num_threads(cfg.torch_threads)
     robot = load_robot(cfg.robot, asset_dir=cfg.asset_dir)
     teacher = load_teacher(cfg.teacher, robot)
-    task = replace(teacher.task_config(GraspLiftConfig()), student_obs=cfg.student_obs)   # the teacher's action space
+    task = replace(teacher.task_config(GraspLiftConfig(randomization=cfg.randomization)),   # the teacher's action space
+                   student_obs=cfg.student_obs)
     env = GraspLiftEnv(cfg.backend, robot, object_set(cfg.objects), num_envs=cfg.num_envs, arm="training",
                        seed=cfg.seed, num_threads=cfg.threads, synergy=teacher.synergy, config=task)
     env.set_seed(cfg.seed)
@@ -122,4 +129,5 @@ def config_from_args(args) -> StudentRunConfig:
                             objects=args.objects, num_envs=args.num_envs, seed=args.seed, threads=args.threads,
                             torch_threads=args.torch_threads, budget=args.budget,
                             checkpoint_minutes=args.checkpoint_minutes, dagger=dagger,
-                            student_obs=getattr(args, "student_obs", None) or "q_cmd")
+                            student_obs=getattr(args, "student_obs", None) or "q_cmd",
+                            randomization=parse_randomization(getattr(args, "randomize", None)))

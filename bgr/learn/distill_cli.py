@@ -11,7 +11,14 @@ def cmd_distill(args: argparse.Namespace) -> int:
 
     if args.resume is None and args.teacher is None:
         raise SystemExit("bgr distill: error: --teacher PATH (a RUN/policy.pt of `bgr train`) or --resume RUN is required")
-    folder = distill_student(config_from_args(args) if args.resume is None else None, args.out, args.resume)
+    if args.resume is not None and args.randomize:
+        raise SystemExit(f"bgr distill: error: --randomize cannot change the run in {args.resume} "
+                         "(its ranges are in RUN/config.json); start a new run with --out instead")
+    try:
+        cfg = config_from_args(args) if args.resume is None else None
+    except ValueError as err:
+        raise SystemExit(f"bgr distill: error: {err}") from None
+    folder = distill_student(cfg, args.out, args.resume)
     print(f"student run finished: {folder}/policy.pt")
     return 0
 
@@ -38,6 +45,9 @@ def add_distill_parser(sub, backend_arg, robot_args, check_backend) -> None:
     p.add_argument("--updates", type=int, default=None, help="Adam steps per iteration")
     p.add_argument("--batch-size", type=int, default=None, help="minibatch size")
     p.add_argument("--lr", type=float, default=None, help="Adam learning rate")
+    p.add_argument("--randomize", nargs="+", default=None, metavar="FIELD=VALUES",
+                   help="change the domain-randomisation ranges of the DAgger rollouts (as for `bgr train`), e.g. "
+                        "object_friction=0.4,1.2; stored in RUN/config.json, kept on --resume")
     p.add_argument("--checkpoint-minutes", type=float, default=5.0, help="checkpoint period; default: %(default)s")
     p.add_argument("--out", type=Path, default=None, help="run folder (default: runs/student-DATE)")
     p.add_argument("--resume", type=Path, default=None, help="continue the run in this folder exactly")
