@@ -95,20 +95,28 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return run_bench_cli(args)
 
 
+def run_config_of(args: argparse.Namespace, command: str, build, frozen: tuple[str, ...]):
+    """The run config `build(args)` of a new `bgr train|distill` run, None when resuming.
+
+    Flags in `frozen` would change a resumed run (its settings are in RUN/config.json): refused.
+    """
+    if args.resume is not None:
+        given = [f"--{name}" for name in frozen if getattr(args, name, None) not in (None, [], ())]
+        if given:
+            raise SystemExit(f"bgr {command}: error: {', '.join(given)} cannot change the run in {args.resume} "
+                             "(its settings are in RUN/config.json); start a new run with --out instead")
+        return None
+    try:
+        return build(args)
+    except ValueError as err:
+        raise SystemExit(f"bgr {command}: error: {err}") from None
+
+
 def cmd_train(args: argparse.Namespace) -> int:
     _check_backend(args.backend)
     from bgr.learn.train import config_from_args, train_teacher
 
-    if args.resume is not None and args.beta is not None:
-        raise SystemExit(f"bgr train: error: --beta cannot change the action space of the run in {args.resume} "
-                         "(its beta is in RUN/config.json); start a new run with --out instead")
-    if args.resume is not None and args.randomize:
-        raise SystemExit(f"bgr train: error: --randomize cannot change the task of the run in {args.resume} "
-                         "(its ranges are in RUN/config.json); start a new run with --out instead")
-    try:
-        cfg = config_from_args(args) if args.resume is None else None
-    except ValueError as err:
-        raise SystemExit(f"bgr train: error: {err}") from None
+    cfg = run_config_of(args, "train", config_from_args, frozen=("beta", "randomize"))
     folder = train_teacher(cfg, args.out, args.resume,
                            budget=args.budget if args.resume is not None else None)
     print(f"teacher run finished: {folder}/policy.pt")

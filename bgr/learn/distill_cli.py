@@ -11,14 +11,10 @@ def cmd_distill(args: argparse.Namespace) -> int:
 
     if args.resume is None and args.teacher is None:
         raise SystemExit("bgr distill: error: --teacher PATH (a RUN/policy.pt of `bgr train`) or --resume RUN is required")
-    if args.resume is not None and args.randomize:
-        raise SystemExit(f"bgr distill: error: --randomize cannot change the run in {args.resume} "
-                         "(its ranges are in RUN/config.json); start a new run with --out instead")
-    try:
-        cfg = config_from_args(args) if args.resume is None else None
-    except ValueError as err:
-        raise SystemExit(f"bgr distill: error: {err}") from None
-    folder = distill_student(cfg, args.out, args.resume)
+    from bgr.cli import run_config_of
+
+    folder = distill_student(run_config_of(args, "distill", config_from_args, frozen=("randomize",)),
+                             args.out, args.resume)
     print(f"student run finished: {folder}/policy.pt")
     return 0
 
