@@ -46,6 +46,32 @@ def test_wilson_interval_matches_reference_formula(k, n, conf):
     assert low <= k / n <= high
 
 
+@pytest.mark.parametrize("lost,gained", [(24, 5), (5, 24), (3, 3), (10, 0), (0, 1), (7, 12), (40, 31)])
+def test_mcnemar_exact_matches_scipy_binomtest(lost, gained):
+    from scipy.stats import binomtest
+
+    from bgr.transfer.stats import mcnemar_exact
+
+    expected = binomtest(min(lost, gained), lost + gained, 0.5).pvalue      # two-sided exact
+    assert mcnemar_exact(lost, gained) == pytest.approx(expected, rel=1e-12)
+    assert mcnemar_exact(0, 0) == 1.0
+    with pytest.raises(ValueError, match="lost"):
+        mcnemar_exact(-1, 3)
+
+
+def test_paired_counts_pair_episodes_by_index_and_skip_faults():
+    from bgr.transfer.suite import paired_counts
+
+    def outcomes(flags, faults=()):
+        return [{"episode": e, "success": f, "physics_fault": e in faults} for e, f in enumerate(flags)]
+
+    reference = {"outcomes": outcomes([1, 1, 1, 0, 0, 1, 1, 0])}
+    cell = {"outcomes": outcomes([1, 0, 0, 1, 0, 1, 0, 0][:6], faults=(5,))}   # 6 episodes, one faulted
+    # pairs 0..4: (1,1) (1,0) (1,0) (0,1) (0,0) -> lost 2, gained 1; episode 5 is a fault
+    assert paired_counts(reference, cell) == {"lost": 2, "gained": 1, "p_value": 1.0}
+    assert paired_counts(reference, {"outcomes": []}) is None
+
+
 def test_wilson_interval_textbook_values():
     # 8/10: (0.490, 0.943) (e.g. Newcombe 1998, and statsmodels' proportion_confint(8, 10, method="wilson")).
     low, high = wilson_interval(8, 10)

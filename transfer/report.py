@@ -29,10 +29,15 @@ def _threshold(value) -> str:
     return f"{value:g}"
 
 
+def _paired(c: dict) -> str:
+    p = c.get("paired")
+    return "n/a" if p is None else f"{p['lost']} / {p['gained']} (p {p['p_value']:.2g})"
+
+
 def _cell_row(c: dict) -> str:
     tth = "n/a" if c["time_to_hold_s"] is None else f"{c['time_to_hold_s']:.2f} s"
     return (f"| {c['perturbation']} | {_pct(c['success'])} | {100 * c['ci_low']:.1f}-{100 * c['ci_high']:.1f} % | "
-            f"{_pct(c['drop'])} | {tth} | {c['physics_faults']} | {c['episodes']} |")
+            f"{_pct(c['drop'])} | {_paired(c)} | {tth} | {c['physics_faults']} | {c['episodes']} |")
 
 
 def report_markdown(report: dict) -> str:
@@ -51,25 +56,27 @@ def report_markdown(report: dict) -> str:
         (f"- protocol: {report['protocol']['window_s']:g} s window, held within "
          f"{100 * report['protocol']['success_radius']:g} cm for {report['protocol']['hold_s']:g} s"),
         (f"- training engine: {train} ({report['training_engine_source']}); drop = 1 - success / baseline, "
-         f"baseline = {train}'s nominal success over the same episodes (same draws: a paired comparison)"),
+         f"baseline = {train}'s nominal success over the same episodes (same draws: a paired comparison); "
+         f"lost / gained: episodes {train} nominal held and the cell did not / the reverse, p: exact McNemar "
+         f"test of no change"),
         f"- versions: bgr {v['bgr']}, torch {v['torch']}, python {v['python']}; {engines}",
         (f"- created {report['created']}; evaluation time {_minutes(report['cells_wall_time_s'])} "
          f"(sum over cells, including cells reused from an interrupted run)"),
         "",
         "## Engine matrix (nominal)",
         "",
-        "| engine | success | 95 % Wilson | retained vs " + train + " | time to hold | faults | episodes |",
-        "|---|---|---|---|---|---|---|",
+        "| engine | success | 95 % Wilson | retained vs " + train + " | lost / gained | time to hold | faults | episodes |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for c in report["cells"]:
         if c["perturbation"] == "nominal":
             tth = "n/a" if c["time_to_hold_s"] is None else f"{c['time_to_hold_s']:.2f} s"
             lines.append(f"| {c['engine']} | {_pct(c['success'])} | {100 * c['ci_low']:.1f}-{100 * c['ci_high']:.1f} % "
-                         f"| {_pct(c['retained'])} | {tth} | {c['physics_faults']} | {c['episodes']} |")
+                         f"| {_pct(c['retained'])} | {_paired(c)} | {tth} | {c['physics_faults']} | {c['episodes']} |")
     for engine in dict.fromkeys(c["engine"] for c in report["cells"]):
         lines += ["", f"## {engine}", "",
-                  "| perturbation | success | 95 % Wilson | drop | time to hold | faults | episodes |",
-                  "|---|---|---|---|---|---|---|"]
+                  "| perturbation | success | 95 % Wilson | drop | lost / gained | time to hold | faults | episodes |",
+                  "|---|---|---|---|---|---|---|---|"]
         lines += [_cell_row(c) for c in report["cells"] if c["engine"] == engine]
     verdict = report["verdict"]
     lines += ["", f"## Certificate rules: {'PASS' if verdict['passed'] else 'FAIL'}", "",

@@ -1,4 +1,4 @@
-"""Binomial confidence intervals for per-cell success rates (Wilson score interval)."""
+"""Per-cell statistics: the Wilson interval of a success rate, the exact McNemar test of a paired drop."""
 
 from __future__ import annotations
 
@@ -30,3 +30,20 @@ def wilson_interval(successes: int, n: int, confidence: float = 0.95) -> tuple[f
     low = 0.0 if successes == 0 else max(0.0, centre - half)
     high = 1.0 if successes == n else min(1.0, centre + half)
     return low, high
+
+
+def mcnemar_exact(lost: int, gained: int) -> float:
+    """Two-sided exact McNemar p-value of paired binary outcomes (1.0 when no pair is discordant).
+
+    `lost`: episodes the reference succeeded and the cell failed; `gained`: the reverse. Under "no
+    change" each discordant pair falls either way with probability 1/2, so the p-value is the
+    two-sided binomial tail of min(lost, gained) out of lost + gained at 1/2.
+    """
+    for name, v in (("lost", lost), ("gained", gained)):
+        if isinstance(v, bool) or int(v) != v or v < 0:
+            raise ValueError(f"mcnemar_exact: {name} must be an integer >= 0, got {v!r}")
+    n, k = int(lost) + int(gained), min(int(lost), int(gained))
+    if n == 0:
+        return 1.0
+    tail = sum(math.comb(n, i) for i in range(k + 1)) / 2.0 ** n
+    return min(1.0, 2.0 * tail)

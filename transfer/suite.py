@@ -16,6 +16,7 @@ from bgr.transfer.cellstore import TransferError, cell_path, load_cell, save_cel
 from bgr.transfer.estimate import cell_seconds, plan_seconds
 from bgr.transfer.provenance import subject, training_engine_of, versions
 from bgr.transfer.rules import judge
+from bgr.transfer.stats import mcnemar_exact
 from bgr.transfer.sweep import Cell, perturbation_params, plan_cells
 from bgr.transfer.thresholds import Thresholds, load_thresholds
 
@@ -120,6 +121,23 @@ def paired_baseline(reference: dict, episodes: int) -> float:
     return sum(bool(o["success"]) for o in same) / len(same) if same else reference["success"]
 
 
+def paired_counts(reference: dict, cell: dict) -> dict | None:
+    """{lost, gained, p_value}: episodes of `cell` paired by index with the reference's same draws.
+
+    lost = the reference held the object and the cell did not, gained = the reverse (episodes with a
+    physics fault on either side left out); p_value: exact McNemar test of "no change". None when
+    the results carry no per-episode outcomes.
+    """
+    ref = {o["episode"]: o for o in reference.get("outcomes") or [] if "episode" in o and not o["physics_fault"]}
+    mine = [o for o in cell.get("outcomes") or [] if "episode" in o and not o["physics_fault"]]
+    if not ref or not mine:
+        return None
+    pairs = [(bool(ref[o["episode"]]["success"]), bool(o["success"])) for o in mine if o["episode"] in ref]
+    lost = sum(r and not c for r, c in pairs)
+    gained = sum(c and not r for r, c in pairs)
+    return {"lost": lost, "gained": gained, "p_value": mcnemar_exact(lost, gained)}
+
+
 def build_report(results: list[tuple[Cell, dict]], *, subj, spec: RobotSpec, objects: str, training_engine: str,
                  training_engine_source: str, engines: tuple[str, ...], quick: bool, seed: int,
                  protocol: EvalProtocol, thresholds: Thresholds) -> dict:
@@ -138,7 +156,8 @@ def build_report(results: list[tuple[Cell, dict]], *, subj, spec: RobotSpec, obj
         retained = r["success"] / base if base > 0 else None
         cells.append({"engine": c.engine, "perturbation": c.name, "params": perturbation_params(c.perturbation),
                       **{k: v for k, v in r.items() if k != "outcomes"}, "baseline": base,
-                      "retained": retained, "drop": None if retained is None else 1.0 - retained})
+                      "retained": retained, "drop": None if retained is None else 1.0 - retained,
+                      "paired": paired_counts(reference, r)})
     return {
         "format": REPORT_FORMAT,
         "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
