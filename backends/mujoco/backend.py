@@ -20,6 +20,7 @@ import mujoco.batch as mjb
 import numpy as np
 
 from bgr.backends.base import Backend, Contacts
+from bgr.backends.inputs import float_rows, joint_commands, world_ids
 from bgr.backends.mujoco.scene import (
     SceneLayout, VariantCompiler, layout_signature, pd_actuator_params, scene_layout,
 )
@@ -34,20 +35,6 @@ def _quat_to_mat(q: np.ndarray) -> np.ndarray:
         np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
         np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
     ], -2)
-
-
-def _ids(env_ids, num_envs: int) -> np.ndarray:
-    ids = np.atleast_1d(np.asarray(env_ids, dtype=np.int64))
-    if ids.ndim != 1 or (ids.size and (ids.min() < 0 or ids.max() >= num_envs)):
-        raise IndexError(f"env_ids: expected indices in [0, {num_envs}), got {ids}")
-    return ids
-
-
-def _rows(x, n: int, width: int, name: str) -> np.ndarray:
-    a = np.asarray(x, dtype=np.float64)
-    if a.shape != (n, width):
-        raise ValueError(f"{name}: expected shape ({n}, {width}), got {a.shape}")
-    return a
 
 
 class MujocoBackend(Backend):
@@ -111,7 +98,7 @@ class MujocoBackend(Backend):
 
     def model(self, env_id: int = 0) -> mujoco.MjModel:
         """World `env_id`'s compiled model (gains, object, mass, friction as set), e.g. for a raw mj_step loop."""
-        return self.models[int(_ids(env_id, self.num_envs)[0])]
+        return self.models[int(world_ids(env_id, self.num_envs)[0])]
 
     @property
     def batch(self) -> mjb.Batch:
@@ -129,15 +116,15 @@ class MujocoBackend(Backend):
 
     # ------------------------------------------------------------- state
     def reset(self, env_ids, q, object_pose, qd=None, object_velocity=None) -> None:
-        ids = _ids(env_ids, self.num_envs)
+        ids = world_ids(env_ids, self.num_envs)
         n, L = len(ids), self.layout
-        q = _rows(q, n, self.nq, "reset(q)")
-        pose = _rows(object_pose, n, 7, "reset(object_pose)").copy()
-        qd = np.zeros((n, self.nq)) if qd is None else _rows(qd, n, self.nq, "reset(qd)")
-        vel = np.zeros((n, 6)) if object_velocity is None else _rows(object_velocity, n, 6, "reset(object_velocity)")
+        q = float_rows("reset(q)", q, n, self.nq)
+        pose = float_rows("reset(object_pose)", object_pose, n, 7).copy()
+        qd = np.zeros((n, self.nq)) if qd is None else float_rows("reset(qd)", qd, n, self.nq)
+        vel = np.zeros((n, 6)) if object_velocity is None else float_rows("reset(object_velocity)", object_velocity, n, 6)
         norm = np.linalg.norm(pose[:, 3:], axis=1)
-        if np.any(norm < 1e-9) or not np.all(np.isfinite(pose)):
-            raise ValueError("reset(object_pose): quaternions must be finite and nonzero")
+        if np.any(norm < 1e-9):
+            raise ValueError("reset(object_pose): quaternions must be nonzero")
         pose[:, 3:] /= norm[:, None]
         if not n:
             return
@@ -155,11 +142,11 @@ class MujocoBackend(Backend):
         self._stale = True
 
     def set_gains(self, env_ids, kp, kd) -> None:
-        ids = _ids(env_ids, self.num_envs)
-        kp = _rows(kp, len(ids), self.nq, "set_gains(kp)")
-        kd = _rows(kd, len(ids), self.nq, "set_gains(kd)")
-        if np.any(kp < 0) or np.any(kd < 0) or not (np.all(np.isfinite(kp)) and np.all(np.isfinite(kd))):
-            raise ValueError("set_gains: kp and kd must be finite and >= 0")
+        ids = world_ids(env_ids, self.num_envs)
+        kp = float_rows("set_gains(kp)", kp, len(ids), self.nq)
+        kd = float_rows("set_gains(kd)", kd, len(ids), self.nq)
+        if np.any(kp < 0) or np.any(kd < 0):
+            raise ValueError("set_gains: kp and kd must be >= 0")
         self._kp[ids], self._kd[ids] = kp, kd
         for i in ids:
             self._write_gains(int(i))
@@ -173,15 +160,8 @@ class MujocoBackend(Backend):
                 self._ctrl_q[ids] * self._last_q_cmd[ids] + self._ctrl_qd[ids] * self._last_qd_cmd[ids])
 
     def step(self, q_cmd, qd_cmd) -> None:
-        q_cmd = np.asarray(q_cmd, dtype=np.float64)
-        qd_cmd = np.asarray(qd_cmd, dtype=np.float64)
-        if q_cmd.ndim != 3 or q_cmd.shape[0] != self.num_envs or q_cmd.shape[2] != self.nq:
-            raise ValueError(f"step(q_cmd): expected shape ({self.num_envs}, T, {self.nq}), got {q_cmd.shape}")
-        if qd_cmd.shape != q_cmd.shape:
-            raise ValueError(f"step(qd_cmd): expected shape {q_cmd.shape}, got {qd_cmd.shape}")
+        q_cmd, qd_cmd = joint_commands(q_cmd, qd_cmd, self.num_envs, self.nq)
         nstep = q_cmd.shape[1]
-        if nstep < 1:
-            raise ValueError("step: T must be >= 1")
         active = np.flatnonzero(~self._fault)
         if not active.size:
             return
@@ -189,8 +169,6 @@ class MujocoBackend(Backend):
         control = None
         if self.nq:
             ctrl = self._ctrl_q[:, None, :] * q_cmd + self._ctrl_qd[:, None, :] * qd_cmd
-            if not np.all(np.isfinite(ctrl)):
-                raise ValueError("step: q_cmd and qd_cmd must be finite")
             control = np.zeros((self.num_envs, nstep, self.models[0].nu))
             control[:, :, self.layout.actuators] = ctrl
             if not every:
@@ -262,7 +240,7 @@ class MujocoBackend(Backend):
         return self._sensordata[:, self.layout.contact_sensor_adr] > 0
 
     def contacts(self, env_id: int) -> Contacts:
-        i = int(_ids(env_id, self.num_envs)[0])
+        i = int(world_ids(env_id, self.num_envs)[0])
         m = self.models[i]
         d = self._batch.get_data(i)
         mujoco.mj_forward(m, d)
@@ -293,19 +271,19 @@ class MujocoBackend(Backend):
 
     # ----------------------------------------------------------- objects
     def apply_object_velocity(self, env_ids, delta) -> None:
-        ids = _ids(env_ids, self.num_envs)
-        delta = _rows(delta, len(ids), 6, "apply_object_velocity(delta)")
+        ids = world_ids(env_ids, self.num_envs)
+        delta = float_rows("apply_object_velocity(delta)", delta, len(ids), 6)
         _, vel = self.object_state()
         L = self.layout
         quat = self._qpos[ids, L.object_qpos + 3:L.object_qpos + 7]
         self._qvel[ids, L.object_dof:L.object_dof + 6] = self._to_joint_velocity(quat, vel[ids] + delta)
 
     def set_object_pose(self, env_ids, pose) -> None:
-        ids = _ids(env_ids, self.num_envs)
-        pose = _rows(pose, len(ids), 7, "set_object_pose(pose)").copy()
+        ids = world_ids(env_ids, self.num_envs)
+        pose = float_rows("set_object_pose(pose)", pose, len(ids), 7).copy()
         norm = np.linalg.norm(pose[:, 3:], axis=1)
-        if np.any(norm < 1e-9) or not np.all(np.isfinite(pose)):
-            raise ValueError("set_object_pose(pose): positions and quaternions must be finite, quaternions nonzero")
+        if np.any(norm < 1e-9):
+            raise ValueError("set_object_pose(pose): quaternions must be nonzero")
         pose[:, 3:] /= norm[:, None]
         L = self.layout
         self._qpos[ids, L.object_qpos:L.object_qpos + 7] = pose
@@ -313,7 +291,7 @@ class MujocoBackend(Backend):
         self._stale = True
 
     def set_object(self, env_ids, object_index, scale=None) -> None:
-        ids = _ids(env_ids, self.num_envs)
+        ids = world_ids(env_ids, self.num_envs)
         idx = np.atleast_1d(np.asarray(object_index, dtype=np.int64))
         sc = np.ones(len(ids)) if scale is None else np.atleast_1d(np.asarray(scale, dtype=float))
         if idx.shape != ids.shape or sc.shape != ids.shape:
@@ -330,7 +308,7 @@ class MujocoBackend(Backend):
         self._stale = True
 
     def set_object_mass(self, env_ids, mass) -> None:
-        ids = _ids(env_ids, self.num_envs)
+        ids = world_ids(env_ids, self.num_envs)
         mass = np.atleast_1d(np.asarray(mass, dtype=float))
         if mass.shape != ids.shape or np.any(~(mass > 0)):
             raise ValueError(f"set_object_mass: expected {ids.shape} positive masses, got {mass}")
@@ -344,7 +322,7 @@ class MujocoBackend(Backend):
         self._batch.set_models(self.models)
 
     def set_object_friction(self, env_ids, friction) -> None:
-        ids = _ids(env_ids, self.num_envs)
+        ids = world_ids(env_ids, self.num_envs)
         friction = np.atleast_1d(np.asarray(friction, dtype=float))
         if friction.shape != ids.shape or np.any(~(friction >= 0)):
             raise ValueError(f"set_object_friction: expected {ids.shape} non-negative values, got {friction}")

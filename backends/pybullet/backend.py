@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from bgr.backends.base import Backend, Contacts
+from bgr.backends.inputs import float_rows, joint_commands, world_ids
 from bgr.backends.pybullet import params
 from bgr.backends.pybullet.group import (
     FAULT_REASONS, StateArrays, WorldGroup, state_arrays, state_layout, state_nbytes,
@@ -139,39 +140,19 @@ class PybulletBackend(Backend):
             if remote:
                 self._pool.collect(remote)
 
-    def _ids(self, env_ids) -> np.ndarray:
-        ids = np.asarray(env_ids)
-        if ids.dtype == np.bool_:
-            if ids.shape != (self.num_envs,):
-                raise ValueError(f"env_ids: a boolean mask must have shape ({self.num_envs},), got {ids.shape}")
-            ids = np.flatnonzero(ids)
-        ids = ids.astype(int).reshape(-1)
-        if np.any((ids < 0) | (ids >= self.num_envs)):
-            raise IndexError(f"env_ids: expected indices in [0, {self.num_envs}), got {ids.tolist()}")
-        if len(np.unique(ids)) != len(ids):
-            raise ValueError(f"env_ids: indices must be unique, got {ids.tolist()}")
-        return ids
 
-    def _rows(self, name: str, value, n: int, width: int | None) -> np.ndarray:
-        a = np.asarray(value, dtype=np.float64)
-        shape = (n,) if width is None else (n, width)
-        if a.shape != shape:
-            raise ValueError(f"{name}: expected shape {shape}, got {a.shape}")
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"{name}: expected finite values")
-        return a
 
     # ---------------------------------------------------------- state
     def reset(self, env_ids, q, object_pose, qd=None, object_velocity=None) -> None:
-        ids = self._ids(env_ids)
+        ids = world_ids(env_ids, self.num_envs)
         n = len(ids)
-        q = self._rows("reset(q)", q, n, self.nq)
-        pose = self._rows("reset(object_pose)", object_pose, n, 7)
+        q = float_rows("reset(q)", q, n, self.nq)
+        pose = float_rows("reset(object_pose)", object_pose, n, 7)
         if np.any(np.linalg.norm(pose[:, 3:], axis=1) < 1e-9):
             raise ValueError("reset(object_pose): quaternion (columns 3:7) must be non-zero")
-        qd = np.zeros((n, self.nq)) if qd is None else self._rows("reset(qd)", qd, n, self.nq)
+        qd = np.zeros((n, self.nq)) if qd is None else float_rows("reset(qd)", qd, n, self.nq)
         vel = (np.zeros((n, 6)) if object_velocity is None
-               else self._rows("reset(object_velocity)", object_velocity, n, 6))
+               else float_rows("reset(object_velocity)", object_velocity, n, 6))
         if np.any(np.abs(qd) >= params.FAULT_JOINT_SPEED) or np.any(
                 np.linalg.norm(vel[:, :3], axis=1) >= params.FAULT_OBJECT_SPEED) or np.any(
                 np.linalg.norm(vel[:, 3:], axis=1) >= params.FAULT_OBJECT_SPIN):
@@ -182,9 +163,9 @@ class PybulletBackend(Backend):
             self._call("reset", ids, q, pose, qd, vel)
 
     def set_gains(self, env_ids, kp, kd) -> None:
-        ids = self._ids(env_ids)
-        kp = self._rows("set_gains(kp)", kp, len(ids), self.nq)
-        kd = self._rows("set_gains(kd)", kd, len(ids), self.nq)
+        ids = world_ids(env_ids, self.num_envs)
+        kp = float_rows("set_gains(kp)", kp, len(ids), self.nq)
+        kd = float_rows("set_gains(kd)", kd, len(ids), self.nq)
         if np.any(kp < 0) or np.any(kd < 0):
             raise ValueError("set_gains: kp and kd must be >= 0")
         if len(ids):
@@ -192,16 +173,7 @@ class PybulletBackend(Backend):
             self._kp[ids], self._kd[ids] = kp, kd
 
     def step(self, q_cmd, qd_cmd) -> None:
-        q_cmd = np.asarray(q_cmd, dtype=np.float64)
-        qd_cmd = np.asarray(qd_cmd, dtype=np.float64)
-        if q_cmd.ndim != 3 or q_cmd.shape[0] != self.num_envs or q_cmd.shape[2] != self.nq:
-            raise ValueError(f"step(q_cmd): expected shape ({self.num_envs}, T, {self.nq}), got {q_cmd.shape}")
-        if qd_cmd.shape != q_cmd.shape:
-            raise ValueError(f"step(qd_cmd): expected shape {q_cmd.shape}, got {qd_cmd.shape}")
-        if not (np.all(np.isfinite(q_cmd)) and np.all(np.isfinite(qd_cmd))):
-            raise ValueError("step: joint commands must be finite")
-        if q_cmd.shape[1] < 1:
-            raise ValueError("step: T (axis 1 of q_cmd) must be >= 1")
+        q_cmd, qd_cmd = joint_commands(q_cmd, qd_cmd, self.num_envs, self.nq)
         self._call("step", None, q_cmd, qd_cmd)
 
     def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
@@ -251,14 +223,14 @@ class PybulletBackend(Backend):
 
     # ---------------------------------------------------------- objects
     def apply_object_velocity(self, env_ids, delta) -> None:
-        ids = self._ids(env_ids)
-        delta = self._rows("apply_object_velocity(delta)", delta, len(ids), 6)
+        ids = world_ids(env_ids, self.num_envs)
+        delta = float_rows("apply_object_velocity(delta)", delta, len(ids), 6)
         if len(ids):
             self._call("apply_object_velocity", ids, delta)
 
     def set_object_pose(self, env_ids, pose) -> None:
-        ids = self._ids(env_ids)
-        pose = self._rows("set_object_pose(pose)", pose, len(ids), 7).copy()
+        ids = world_ids(env_ids, self.num_envs)
+        pose = float_rows("set_object_pose(pose)", pose, len(ids), 7).copy()
         norm = np.linalg.norm(pose[:, 3:], axis=1)
         if np.any(norm < 1e-9):
             raise ValueError("set_object_pose(pose): quaternions (columns 3:7) must be non-zero")
@@ -267,13 +239,13 @@ class PybulletBackend(Backend):
             self._call("set_object_pose", ids, pose)
 
     def set_object(self, env_ids, object_index, scale=None) -> None:
-        ids = self._ids(env_ids)
+        ids = world_ids(env_ids, self.num_envs)
         idx = np.asarray(object_index).astype(int).reshape(-1)
         if idx.shape != ids.shape:
             raise ValueError(f"set_object(object_index): expected shape {ids.shape}, got {idx.shape}")
         if np.any((idx < 0) | (idx >= len(self.scene.objects))):
             raise IndexError(f"set_object(object_index): expected values in [0, {len(self.scene.objects)})")
-        scale = np.ones(len(ids)) if scale is None else self._rows("set_object(scale)", scale, len(ids), None)
+        scale = np.ones(len(ids)) if scale is None else float_rows("set_object(scale)", scale, len(ids), None)
         if np.any(scale <= 0):
             raise ValueError("set_object(scale): expected values > 0")
         if len(ids):
@@ -281,16 +253,16 @@ class PybulletBackend(Backend):
             self._object_index[ids], self._object_scale[ids] = idx, scale
 
     def set_object_mass(self, env_ids, mass) -> None:
-        ids = self._ids(env_ids)
-        mass = self._rows("set_object_mass(mass)", mass, len(ids), None)
+        ids = world_ids(env_ids, self.num_envs)
+        mass = float_rows("set_object_mass(mass)", mass, len(ids), None)
         if np.any(mass <= 0):
             raise ValueError("set_object_mass: masses must be > 0")
         if len(ids):
             self._call("set_object_mass", ids, mass)
 
     def set_object_friction(self, env_ids, friction) -> None:
-        ids = self._ids(env_ids)
-        friction = self._rows("set_object_friction(friction)", friction, len(ids), None)
+        ids = world_ids(env_ids, self.num_envs)
+        friction = float_rows("set_object_friction(friction)", friction, len(ids), None)
         if np.any(friction < 0):
             raise ValueError("set_object_friction: friction must be >= 0")
         if len(ids):

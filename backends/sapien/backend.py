@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from bgr.backends.base import Backend, Contacts
+from bgr.backends.inputs import float_rows, joint_commands, world_ids
 from bgr.backends.sapien.friction import ROBOT_FRICTION
 from bgr.backends.sapien.notes import SapienFidelityWarning, warn_engine_notes
 from bgr.backends.sapien.pool import ShardPool
@@ -83,23 +84,7 @@ class SapienBackend(Backend):
             for name, poses in snap.links.items():
                 self._links.setdefault(name, np.zeros((self.num_envs, 7)))[a:b] = poses
 
-    def _env_ids(self, env_ids) -> np.ndarray:
-        ids = np.asarray(env_ids, dtype=np.int64).reshape(-1)
-        if ids.size and (ids.min() < 0 or ids.max() >= self.num_envs):
-            raise IndexError(f"env_ids: expected values in [0, {self.num_envs}), got {ids.tolist()}")
-        if len(np.unique(ids)) != len(ids):
-            raise ValueError(f"env_ids: expected distinct worlds, got {ids.tolist()}")
-        return ids
 
-    @staticmethod
-    def _rows(name: str, x, n: int, width: int | None) -> np.ndarray:
-        a = np.asarray(x, dtype=np.float64)
-        shape = (n,) if width is None else (n, width)
-        if a.shape != shape:
-            raise ValueError(f"{name}: expected shape {shape}, got {a.shape}")
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"{name}: expected finite values")
-        return a
 
     def _split(self, ids: np.ndarray, *arrays) -> list:
         """Per-shard argument tuples (local ids, then each array's rows for them); None for untouched shards."""
@@ -116,35 +101,26 @@ class SapienBackend(Backend):
 
     # ---------------------------------------------------------------- state
     def reset(self, env_ids, q, object_pose, qd=None, object_velocity=None) -> None:
-        ids = self._env_ids(env_ids)
+        ids = world_ids(env_ids, self.num_envs)
         n = len(ids)
-        q = self._rows("reset q", q, n, self.nq)
-        pose = self._rows("reset object_pose", object_pose, n, 7)
+        q = float_rows("reset q", q, n, self.nq)
+        pose = float_rows("reset object_pose", object_pose, n, 7)
         if n and np.linalg.norm(pose[:, 3:], axis=1).min() < 1e-9:
             raise ValueError("reset object_pose: quaternions must be nonzero")
-        qd = None if qd is None else self._rows("reset qd", qd, n, self.nq)
-        vel = None if object_velocity is None else self._rows("reset object_velocity", object_velocity, n, 6)
+        qd = None if qd is None else float_rows("reset qd", qd, n, self.nq)
+        vel = None if object_velocity is None else float_rows("reset object_velocity", object_velocity, n, 6)
         self._store(self._pool.call("reset", self._split(ids, q, pose, qd, vel)))
 
     def set_gains(self, env_ids, kp, kd) -> None:
-        ids = self._env_ids(env_ids)
-        kp = self._rows("set_gains kp", kp, len(ids), self.nq)
-        kd = self._rows("set_gains kd", kd, len(ids), self.nq)
+        ids = world_ids(env_ids, self.num_envs)
+        kp = float_rows("set_gains kp", kp, len(ids), self.nq)
+        kd = float_rows("set_gains kd", kd, len(ids), self.nq)
         if np.any(kp < 0) or np.any(kd < 0):
             raise ValueError("set_gains: kp and kd must be >= 0")
         self._pool.call("set_gains", self._split(ids, kp, kd))
 
     def step(self, q_cmd, qd_cmd) -> None:
-        q_cmd = np.asarray(q_cmd, dtype=np.float64)
-        qd_cmd = np.asarray(qd_cmd, dtype=np.float64)
-        if q_cmd.ndim != 3 or q_cmd.shape[0] != self.num_envs or q_cmd.shape[2] != self.nq:
-            raise ValueError(f"step q_cmd: expected shape ({self.num_envs}, T, {self.nq}), got {q_cmd.shape}")
-        if qd_cmd.shape != q_cmd.shape:
-            raise ValueError(f"step qd_cmd: expected shape {q_cmd.shape} like q_cmd, got {qd_cmd.shape}")
-        if q_cmd.shape[1] < 1:
-            raise ValueError("step: T must be >= 1")
-        if not (np.all(np.isfinite(q_cmd)) and np.all(np.isfinite(qd_cmd))):
-            raise ValueError("step: q_cmd and qd_cmd must be finite")
+        q_cmd, qd_cmd = joint_commands(q_cmd, qd_cmd, self.num_envs, self.nq)
         starts, sizes = self._pool.starts, self._pool.sizes
         args = [(q_cmd[a:a + m], qd_cmd[a:a + m]) for a, m in zip(starts, sizes)]
         self._store(self._pool.call("step", args))
@@ -164,7 +140,7 @@ class SapienBackend(Backend):
         return self._flags.copy()
 
     def contacts(self, env_id: int) -> Contacts:
-        (i,) = self._env_ids([env_id])
+        (i,) = world_ids([env_id], self.num_envs)
         s = int(np.searchsorted(self._pool.starts, i, side="right") - 1)
         args = [None] * self.num_shards
         args[s] = (int(i - self._pool.starts[s]),)
@@ -175,7 +151,7 @@ class SapienBackend(Backend):
 
     def fault_reason(self, env_id: int) -> str:
         """Why world `env_id` is faulted ('' if it is not)."""
-        (i,) = self._env_ids([env_id])
+        (i,) = world_ids([env_id], self.num_envs)
         return self._reasons[int(i)]
 
     def _on_shard0(self, method: str, *args):
@@ -193,13 +169,13 @@ class SapienBackend(Backend):
 
     # ------------------------------------------------------------- objects
     def apply_object_velocity(self, env_ids, delta) -> None:
-        ids = self._env_ids(env_ids)
-        delta = self._rows("apply_object_velocity delta", delta, len(ids), 6)
+        ids = world_ids(env_ids, self.num_envs)
+        delta = float_rows("apply_object_velocity delta", delta, len(ids), 6)
         self._store(self._pool.call("apply_object_velocity", self._split(ids, delta)))
 
     def set_object_pose(self, env_ids, pose) -> None:
-        ids = self._env_ids(env_ids)
-        pose = self._rows("set_object_pose pose", pose, len(ids), 7).copy()
+        ids = world_ids(env_ids, self.num_envs)
+        pose = float_rows("set_object_pose pose", pose, len(ids), 7).copy()
         norm = np.linalg.norm(pose[:, 3:], axis=1)
         if np.any(norm < 1e-9):
             raise ValueError("set_object_pose pose: quaternions (columns 3:7) must be nonzero")
@@ -208,7 +184,7 @@ class SapienBackend(Backend):
             self._store(self._pool.call("set_object_pose", self._split(ids, pose)))
 
     def set_object(self, env_ids, object_index, scale=None) -> None:
-        ids = self._env_ids(env_ids)
+        ids = world_ids(env_ids, self.num_envs)
         idx = np.asarray(object_index, dtype=np.int64).reshape(-1)
         if idx.shape != ids.shape:
             raise ValueError(f"set_object object_index: expected {len(ids)} indices, got {idx.shape}")
@@ -216,21 +192,21 @@ class SapienBackend(Backend):
             raise IndexError(f"set_object object_index: expected values in [0, {len(self.scene.objects)}), "
                              f"got {idx.tolist()}")
         if scale is not None:
-            scale = self._rows("set_object scale", scale, len(ids), None)
+            scale = float_rows("set_object scale", scale, len(ids), None)
             if np.any(scale <= 0):
                 raise ValueError("set_object scale: expected factors > 0")
         self._store(self._pool.call("set_object", self._split(ids, idx, scale)))
 
     def set_object_mass(self, env_ids, mass) -> None:
-        ids = self._env_ids(env_ids)
-        mass = self._rows("set_object_mass mass", mass, len(ids), None)
+        ids = world_ids(env_ids, self.num_envs)
+        mass = float_rows("set_object_mass mass", mass, len(ids), None)
         if np.any(mass <= 0):
             raise ValueError("set_object_mass: expected masses > 0 kg")
         self._pool.call("set_object_mass", self._split(ids, mass))
 
     def set_object_friction(self, env_ids, friction) -> None:
-        ids = self._env_ids(env_ids)
-        friction = self._rows("set_object_friction friction", friction, len(ids), None)
+        ids = world_ids(env_ids, self.num_envs)
+        friction = float_rows("set_object_friction friction", friction, len(ids), None)
         if np.any(friction < 0):
             raise ValueError("set_object_friction: expected coefficients >= 0")
         m = max(self.scene.table.friction, ROBOT_FRICTION)

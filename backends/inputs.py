@@ -1,0 +1,52 @@
+"""Checks of the arguments every backend takes (world ids, per-world rows, joint commands), in one place.
+
+Each backend calls these before touching its engine, so bad input gets the same clear error on
+every engine, naming the argument and what was expected.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def world_ids(env_ids, num_envs: int) -> np.ndarray:
+    """Distinct world indices (k,) in [0, num_envs) from indices (a scalar or a sequence) or a boolean mask."""
+    ids = np.asarray(env_ids)
+    if ids.dtype == np.bool_:
+        if ids.shape != (num_envs,):
+            raise ValueError(f"env_ids: a boolean mask must have shape ({num_envs},), got {ids.shape}")
+        ids = np.flatnonzero(ids)
+    if ids.size and not np.issubdtype(ids.dtype, np.integer):
+        raise TypeError(f"env_ids: expected integer world indices or a boolean mask, got dtype {ids.dtype}")
+    ids = ids.astype(np.int64).reshape(-1)
+    if ids.size and (ids.min() < 0 or ids.max() >= num_envs):
+        raise IndexError(f"env_ids: expected indices in [0, {num_envs}), got {ids.tolist()}")
+    if len(np.unique(ids)) != len(ids):
+        raise ValueError(f"env_ids: indices must be unique (distinct worlds), got {ids.tolist()}")
+    return ids
+
+
+def float_rows(name: str, x, n: int, width: int | None = None) -> np.ndarray:
+    """`x` as finite float64 rows of shape (n,) (width None) or (n, width)."""
+    a = np.asarray(x, dtype=np.float64)
+    shape = (n,) if width is None else (n, width)
+    if a.shape != shape:
+        raise ValueError(f"{name}: expected shape {shape}, got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name}: expected finite values")
+    return a
+
+
+def joint_commands(q_cmd, qd_cmd, num_envs: int, nq: int) -> tuple[np.ndarray, np.ndarray]:
+    """The (num_envs, T, nq) position and velocity commands of `Backend.step`, T >= 1, finite."""
+    q_cmd = np.asarray(q_cmd, dtype=np.float64)
+    qd_cmd = np.asarray(qd_cmd, dtype=np.float64)
+    if q_cmd.ndim != 3 or q_cmd.shape[0] != num_envs or q_cmd.shape[2] != nq:
+        raise ValueError(f"step(q_cmd): expected shape ({num_envs}, T, {nq}), got {q_cmd.shape}")
+    if qd_cmd.shape != q_cmd.shape:
+        raise ValueError(f"step(qd_cmd): expected shape {q_cmd.shape} like q_cmd, got {qd_cmd.shape}")
+    if q_cmd.shape[1] < 1:
+        raise ValueError("step: T must be >= 1 (axis 1 of q_cmd: physics steps)")
+    if not (np.all(np.isfinite(q_cmd)) and np.all(np.isfinite(qd_cmd))):
+        raise ValueError("step: q_cmd and qd_cmd must be finite")
+    return q_cmd, qd_cmd

@@ -1,0 +1,67 @@
+"""backends/inputs.py: the argument checks every backend shares, and the same refusal on every engine."""
+
+import numpy as np
+import pytest
+
+from bgr.backends import available_backends
+from bgr.backends.inputs import float_rows, joint_commands, world_ids
+from bgr.objects.library import default_objects
+from bgr.scene import SceneSpec
+
+
+def test_world_ids_accepts_indices_scalars_and_masks():
+    np.testing.assert_array_equal(world_ids([2, 0], 3), [2, 0])
+    np.testing.assert_array_equal(world_ids(1, 3), [1])
+    np.testing.assert_array_equal(world_ids(np.array([True, False, True]), 3), [0, 2])
+    assert world_ids([], 3).size == 0
+
+
+@pytest.mark.parametrize("ids, error, words", [
+    ([3], IndexError, "in [0, 3)"), ([-1], IndexError, "in [0, 3)"), ([0, 0], ValueError, "unique"),
+    (np.array([True, False]), ValueError, "boolean mask must have shape (3,)"),
+    ([0.5], TypeError, "integer world indices"),
+])
+def test_world_ids_refuses_bad_ids(ids, error, words):
+    with pytest.raises(error) as err:
+        world_ids(ids, 3)
+    assert words in str(err.value)
+
+
+def test_float_rows_and_joint_commands_name_the_argument():
+    assert float_rows("reset(q)", np.zeros((2, 3)), 2, 3).dtype == np.float64
+    with pytest.raises(ValueError, match=r"reset\(q\): expected shape \(2, 3\)"):
+        float_rows("reset(q)", np.zeros((2, 4)), 2, 3)
+    with pytest.raises(ValueError, match="mass: expected finite"):
+        float_rows("mass", [1.0, np.nan], 2)
+    q = np.zeros((2, 5, 3))
+    joint_commands(q, q, 2, 3)
+    with pytest.raises(ValueError, match=r"step\(q_cmd\): expected shape \(2, T, 3\)"):
+        joint_commands(np.zeros((2, 5, 4)), np.zeros((2, 5, 4)), 2, 3)
+    with pytest.raises(ValueError, match=r"step\(qd_cmd\)"):
+        joint_commands(q, np.zeros((2, 4, 3)), 2, 3)
+    with pytest.raises(ValueError, match="T must be >= 1"):
+        joint_commands(np.zeros((2, 0, 3)), np.zeros((2, 0, 3)), 2, 3)
+    bad = q.copy()
+    bad[1, 2, 0] = np.inf
+    with pytest.raises(ValueError, match="finite"):
+        joint_commands(bad, q, 2, 3)
+
+
+@pytest.mark.parametrize("engine", available_backends())
+def test_every_engine_refuses_duplicate_worlds_and_nonfinite_poses(engine):
+    import warnings
+
+    from bgr.backends import make_backend
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        b = make_backend(engine, SceneSpec(robot=None, objects=default_objects()[:1]), 2, num_threads=1)
+    try:
+        pose = np.array([[0.5, 0.0, 0.9, 1.0, 0.0, 0.0, 0.0]] * 2)
+        with pytest.raises(ValueError, match="unique"):
+            b.reset([0, 0], np.zeros((2, 0)), pose)
+        pose[1, 0] = np.nan
+        with pytest.raises(ValueError, match="finite"):
+            b.reset([0, 1], np.zeros((2, 0)), pose)
+    finally:
+        b.close()
