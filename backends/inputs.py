@@ -37,6 +37,17 @@ def float_rows(name: str, x, n: int, width: int | None = None) -> np.ndarray:
     return a
 
 
+def object_poses(name: str, x, n: int, *, normalize: bool = True) -> np.ndarray:
+    """(n, 7) finite object poses (position, wxyz quaternion) with non-zero quaternions, unit ones if `normalize`."""
+    pose = float_rows(name, x, n, 7).copy()
+    norm = np.linalg.norm(pose[:, 3:], axis=1)
+    if np.any(norm < 1e-9):
+        raise ValueError(f"{name}: quaternions (columns 3:7) must be non-zero")
+    if normalize:
+        pose[:, 3:] /= norm[:, None]
+    return pose
+
+
 def joint_commands(q_cmd, qd_cmd, num_envs: int, nq: int) -> tuple[np.ndarray, np.ndarray]:
     """The (num_envs, T, nq) position and velocity commands of `Backend.step`, T >= 1, finite."""
     q_cmd = np.asarray(q_cmd, dtype=np.float64)

@@ -20,7 +20,7 @@ import mujoco.batch as mjb
 import numpy as np
 
 from bgr.backends.base import Backend, Contacts
-from bgr.backends.inputs import float_rows, joint_commands, world_ids
+from bgr.backends.inputs import float_rows, joint_commands, object_poses, world_ids
 from bgr.backends.mujoco.scene import (
     SceneLayout, VariantCompiler, layout_signature, pd_actuator_params, scene_layout,
 )
@@ -119,13 +119,9 @@ class MujocoBackend(Backend):
         ids = world_ids(env_ids, self.num_envs)
         n, L = len(ids), self.layout
         q = float_rows("reset(q)", q, n, self.nq)
-        pose = float_rows("reset(object_pose)", object_pose, n, 7).copy()
+        pose = object_poses("reset(object_pose)", object_pose, n)
         qd = np.zeros((n, self.nq)) if qd is None else float_rows("reset(qd)", qd, n, self.nq)
         vel = np.zeros((n, 6)) if object_velocity is None else float_rows("reset(object_velocity)", object_velocity, n, 6)
-        norm = np.linalg.norm(pose[:, 3:], axis=1)
-        if np.any(norm < 1e-9):
-            raise ValueError("reset(object_pose): quaternions must be nonzero")
-        pose[:, 3:] /= norm[:, None]
         if not n:
             return
         self._batch.reset(ids, stage=int(mujoco.mjtStage.mjSTAGE_NONE))
@@ -280,11 +276,7 @@ class MujocoBackend(Backend):
 
     def set_object_pose(self, env_ids, pose) -> None:
         ids = world_ids(env_ids, self.num_envs)
-        pose = float_rows("set_object_pose(pose)", pose, len(ids), 7).copy()
-        norm = np.linalg.norm(pose[:, 3:], axis=1)
-        if np.any(norm < 1e-9):
-            raise ValueError("set_object_pose(pose): quaternions must be nonzero")
-        pose[:, 3:] /= norm[:, None]
+        pose = object_poses("set_object_pose(pose)", pose, len(ids))
         L = self.layout
         self._qpos[ids, L.object_qpos:L.object_qpos + 7] = pose
         self._qvel[ids, L.object_dof:L.object_dof + 6] = 0.0

@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from bgr.backends.base import Backend, Contacts
-from bgr.backends.inputs import float_rows, joint_commands, world_ids
+from bgr.backends.inputs import float_rows, joint_commands, object_poses, world_ids
 from bgr.backends.pybullet import params
 from bgr.backends.pybullet.group import (
     FAULT_REASONS, StateArrays, WorldGroup, state_arrays, state_layout, state_nbytes,
@@ -147,9 +147,8 @@ class PybulletBackend(Backend):
         ids = world_ids(env_ids, self.num_envs)
         n = len(ids)
         q = float_rows("reset(q)", q, n, self.nq)
-        pose = float_rows("reset(object_pose)", object_pose, n, 7)
-        if np.any(np.linalg.norm(pose[:, 3:], axis=1) < 1e-9):
-            raise ValueError("reset(object_pose): quaternion (columns 3:7) must be non-zero")
+        # Passed on as given: normalising here would change the last bits of the measured results.
+        pose = object_poses("reset(object_pose)", object_pose, n, normalize=False)
         qd = np.zeros((n, self.nq)) if qd is None else float_rows("reset(qd)", qd, n, self.nq)
         vel = (np.zeros((n, 6)) if object_velocity is None
                else float_rows("reset(object_velocity)", object_velocity, n, 6))
@@ -230,11 +229,7 @@ class PybulletBackend(Backend):
 
     def set_object_pose(self, env_ids, pose) -> None:
         ids = world_ids(env_ids, self.num_envs)
-        pose = float_rows("set_object_pose(pose)", pose, len(ids), 7).copy()
-        norm = np.linalg.norm(pose[:, 3:], axis=1)
-        if np.any(norm < 1e-9):
-            raise ValueError("set_object_pose(pose): quaternions (columns 3:7) must be non-zero")
-        pose[:, 3:] /= norm[:, None]
+        pose = object_poses("set_object_pose(pose)", pose, len(ids))
         if len(ids):
             self._call("set_object_pose", ids, pose)
 

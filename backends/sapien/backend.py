@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from bgr.backends.base import Backend, Contacts
-from bgr.backends.inputs import float_rows, joint_commands, world_ids
+from bgr.backends.inputs import float_rows, joint_commands, object_poses, world_ids
 from bgr.backends.sapien.friction import ROBOT_FRICTION
 from bgr.backends.sapien.notes import SapienFidelityWarning, warn_engine_notes
 from bgr.backends.sapien.pool import ShardPool
@@ -104,9 +104,8 @@ class SapienBackend(Backend):
         ids = world_ids(env_ids, self.num_envs)
         n = len(ids)
         q = float_rows("reset q", q, n, self.nq)
-        pose = float_rows("reset object_pose", object_pose, n, 7)
-        if n and np.linalg.norm(pose[:, 3:], axis=1).min() < 1e-9:
-            raise ValueError("reset object_pose: quaternions must be nonzero")
+        # Passed on as given: normalising here would change the last bits of the measured results.
+        pose = object_poses("reset object_pose", object_pose, n, normalize=False)
         qd = None if qd is None else float_rows("reset qd", qd, n, self.nq)
         vel = None if object_velocity is None else float_rows("reset object_velocity", object_velocity, n, 6)
         self._store(self._pool.call("reset", self._split(ids, q, pose, qd, vel)))
@@ -175,11 +174,7 @@ class SapienBackend(Backend):
 
     def set_object_pose(self, env_ids, pose) -> None:
         ids = world_ids(env_ids, self.num_envs)
-        pose = float_rows("set_object_pose pose", pose, len(ids), 7).copy()
-        norm = np.linalg.norm(pose[:, 3:], axis=1)
-        if np.any(norm < 1e-9):
-            raise ValueError("set_object_pose pose: quaternions (columns 3:7) must be nonzero")
-        pose[:, 3:] /= norm[:, None]
+        pose = object_poses("set_object_pose pose", pose, len(ids))
         if len(ids):
             self._store(self._pool.call("set_object_pose", self._split(ids, pose)))
 
