@@ -564,16 +564,14 @@ def settings_from_args(args: argparse.Namespace) -> AblationSettings:
 
 def add_ablate_parser(sub, backend_arg, robot_args, check_backend) -> None:
     """Register `bgr ablate` on the top-level subparsers `sub` (helpers from bgr.cli for shared flags)."""
+    from bgr.cli import add_evaluation_args
+
     p = sub.add_parser("ablate", help="the paper's Table III: beta, student observation and controller ablations")
     backend_arg(p)
     robot_args(p)
-    p.add_argument("--policy", default="student",
-                   help="student or teacher (shipped), or a RUN/policy.pt; default: %(default)s")
-    p.add_argument("--objects", default="ycb-proxy", help="evaluation object set or folder; default: %(default)s")
-    p.add_argument("--episodes", type=int, default=200, help="episodes per cell; default: %(default)s")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--num-envs", type=int, default=0, help="parallel worlds per evaluation (0: up to 64)")
-    p.add_argument("--threads", type=int, default=0, help="engine threads/workers of the evaluations (0: all cores)")
+    add_evaluation_args(p, policy="student", objects="ycb-proxy", episodes=200,
+                        policy_help="student or teacher (shipped), or a RUN/policy.pt",
+                        objects_help="evaluation object set or folder", episodes_help="episodes per cell")
     p.add_argument("--blocks", default="pca,obs,controller",
                    help="comma-separated subset of pca,obs,controller; default: %(default)s")
     p.add_argument("--train-budget", default="60m",

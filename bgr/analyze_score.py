@@ -25,16 +25,13 @@ MIN_EPISODES_PLOTTED = 3      # lags covered by fewer aligned episodes are not d
 
 def add_analyze_score_parser(sub, backend_arg, robot_args, check_backend) -> None:
     """Register `bgr analyze-score` on the top-level subparsers `sub`."""
+    from bgr.cli import add_evaluation_args
+
     p = sub.add_parser("analyze-score", help="grasp score vs Ferrari-Canny epsilon: Spearman rho and the aligned figure")
     backend_arg(p)
     robot_args(p)
-    p.add_argument("--policy", default="student",
-                   help="student or teacher (the shipped policies), scripted, or a checkpoint file; default: %(default)s")
-    p.add_argument("--objects", default="default", help="object set name or folder; default: %(default)s")
-    p.add_argument("--episodes", type=int, default=200, help="episodes; default: %(default)s")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--num-envs", type=int, default=0, help="parallel worlds (0: one per episode, at most 64)")
-    p.add_argument("--threads", type=int, default=0, help="engine threads/workers (0: all cores)")
+    add_evaluation_args(p, policy="student", objects="default", episodes=200,
+                        policy_help="student or teacher (the shipped policies), scripted, or a checkpoint file")
     p.add_argument("--arm", choices=("own", "timer"), default="own",
                    help="own: the method's arm (learned: grasp-score FSM); timer: lift 5 s after engaging")
     p.add_argument("--window", type=float, default=30.0, help="seconds per episode; default: %(default)s")

@@ -28,6 +28,24 @@ def _robot_args(parser: argparse.ArgumentParser) -> None:
                         help="folder that `asset://` paths in the robot YAML refer to (else $BGR_ASSET_DIR)")
 
 
+# The evaluation's default batch (bgr.evaluate.DEFAULT_NUM_ENVS; not imported here to keep `bgr --help` light).
+EVAL_NUM_ENVS_HELP = "parallel worlds; episodes stream through them (0: one per episode, at most 32)"
+
+
+def add_evaluation_args(parser: argparse.ArgumentParser, *, policy: str, objects: str, episodes: int,
+                        policy_help: str, objects_help: str | None = None, episodes_help: str | None = None) -> None:
+    """The flags every evaluating command shares: --policy, --objects, --episodes, --seed, --num-envs, --threads."""
+    parser.add_argument("--policy", default=policy, help=f"{policy_help}; default: %(default)s")
+    parser.add_argument("--objects", default=objects,
+                        help=(objects_help or "object set name (see docs/evaluation.md) or a folder of imported "
+                                              "objects") + "; default: %(default)s")
+    parser.add_argument("--episodes", type=int, default=episodes,
+                        help=(episodes_help or "episodes") + "; default: %(default)s")
+    parser.add_argument("--seed", type=int, default=0, help="evaluation seed; default: %(default)s")
+    parser.add_argument("--num-envs", type=int, default=0, help=EVAL_NUM_ENVS_HELP)
+    parser.add_argument("--threads", type=int, default=0, help="engine threads/workers (0: all cores)")
+
+
 def _perturb_arg(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--perturb", nargs="+", default=None, metavar="FIELD=VALUE",
                         help="evaluate under a perturbation (bgr.tasks.perturbations.Perturbation fields), e.g. "
@@ -173,18 +191,12 @@ def build_parser() -> argparse.ArgumentParser:
     ev = sub.add_parser("eval", help="evaluate a policy with the paper's protocol")
     _backend_arg(ev)
     _robot_args(ev)
-    ev.add_argument("--policy", default="student",
-                    help="student or teacher (the shipped policies), scripted (baseline), or a checkpoint file "
-                         "(RUN/policy.pt); default: %(default)s")
-    ev.add_argument("--episodes", type=int, default=50,
-                    help="episodes (workspace: per grid cell; --table2: per static cell); default: %(default)s")
-    ev.add_argument("--seed", type=int, default=0)
-    ev.add_argument("--num-envs", type=int, default=0,
-                    help="parallel worlds; episodes stream through them (0: one per episode, at most 32)")
-    ev.add_argument("--threads", type=int, default=0, help="engine threads/workers (0: all cores)")
-    ev.add_argument("--objects", default="default",
-                    help="object set name (see docs/evaluation.md) or a folder of imported objects; with --table2 "
-                         "a comma-separated list, one static column each; default: %(default)s")
+    add_evaluation_args(ev, policy="student", objects="default", episodes=50,
+                        policy_help="student or teacher (the shipped policies), scripted (baseline), or a checkpoint "
+                                    "file (RUN/policy.pt)",
+                        objects_help="object set name (see docs/evaluation.md) or a folder of imported objects; with "
+                                     "--table2 a comma-separated list, one static column each",
+                        episodes_help="episodes (workspace: per grid cell; --table2: per static cell)")
     ev.add_argument("--arm", choices=("own", "timer"), default="own",
                     help="own: the method's arm (scripted: timer 1.5 s, learned: grasp-score FSM); timer: lift 5 s "
                          "after engaging (the 'no grasp score' baseline)")

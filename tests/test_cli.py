@@ -71,3 +71,15 @@ def test_eval_perturb_reaches_the_report(tmp_path):
 def test_eval_perturb_errors_name_the_problem(args, words):
     out = run_cli("eval", "--policy", "scripted", "--episodes", "1", *args)
     assert out.returncode != 0 and words in out.stderr
+
+
+def test_evaluation_flags_state_the_evaluations_default_batch():
+    """--num-envs help of every evaluating command names bgr.evaluate.DEFAULT_NUM_ENVS (kept in step by hand)."""
+    from bgr.cli import EVAL_NUM_ENVS_HELP, build_parser
+    from bgr.evaluate import DEFAULT_NUM_ENVS
+
+    assert f"at most {DEFAULT_NUM_ENVS})" in EVAL_NUM_ENVS_HELP
+    parser = build_parser()
+    for command in ("eval", "analyze-score", "ablate"):
+        args = parser.parse_args([command])
+        assert args.num_envs == 0 and args.seed == 0 and args.threads == 0
