@@ -80,6 +80,6 @@ def test_evaluation_flags_state_the_evaluations_default_batch():
 
     assert f"at most {DEFAULT_NUM_ENVS})" in EVAL_NUM_ENVS_HELP
     parser = build_parser()
-    for command in ("eval", "analyze-score", "ablate"):
-        args = parser.parse_args([command])
+    for command in (["eval"], ["analyze-score"], ["ablate", "--out", "runs/ablate"]):
+        args = parser.parse_args(command)
         assert args.num_envs == 0 and args.seed == 0 and args.threads == 0
