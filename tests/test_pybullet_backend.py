@@ -26,7 +26,8 @@ from bgr.backends.pybullet import PybulletBackend  # noqa: E402
 from bgr.backends.pybullet.params import ROBOT_FRICTION, bullet_frictions, bullet_restitution  # noqa: E402
 from bgr.backends.pybullet.selfcollision import WORLD, excluded_pairs, weld_ids  # noqa: E402
 from bgr.backends.pybullet.servo import force_bound, implicit_step, servo_command  # noqa: E402
-from bgr.backends.pybullet.shapes import ellipsoid_vertices  # noqa: E402
+from bgr.backends.pybullet.shapes import ELLIPSOID_RINGS  # noqa: E402
+from bgr.objects.mesh import ellipsoid_points  # noqa: E402
 from bgr.geometry import quat_apply  # noqa: E402
 from bgr.objects.spec import ObjectSpec  # noqa: E402
 from bgr.scene import PhysicsSpec, SceneSpec, TableSpec  # noqa: E402
@@ -161,7 +162,7 @@ def test_implicit_step_is_stable_where_explicit_pd_diverges():
 
 
 def test_ellipsoid_hull_has_exact_extents():
-    v = ellipsoid_vertices((0.03, 0.02, 0.025))
+    v = ellipsoid_points((0.03, 0.02, 0.025), ELLIPSOID_RINGS)
     np.testing.assert_allclose(v.max(axis=0), [0.03, 0.02, 0.025], rtol=1e-12)
     np.testing.assert_allclose(v.min(axis=0), [-0.03, -0.02, -0.025], rtol=1e-12)
     np.testing.assert_allclose(((v / [0.03, 0.02, 0.025]) ** 2).sum(axis=1), 1.0, rtol=1e-12)

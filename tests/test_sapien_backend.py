@@ -28,7 +28,8 @@ from bgr.backends.sapien.friction import (  # noqa: E402
 from bgr.backends.sapien.notes import SapienFidelityWarning  # noqa: E402
 from bgr.backends.sapien.selfcollision import excluded_pairs, ignore_cliques, ignore_masks  # noqa: E402
 from bgr.backends.sapien.servo import ServoGains, servo_step, servo_torque  # noqa: E402
-from bgr.backends.sapien.shapes import ellipsoid_vertices  # noqa: E402
+from bgr.backends.sapien.shapes import ELLIPSOID_RINGS  # noqa: E402
+from bgr.objects.mesh import ellipsoid_points  # noqa: E402
 from bgr.control.pd import pd_torque  # noqa: E402
 from bgr.objects.library import default_objects  # noqa: E402
 from bgr.objects.mesh import object_inertia, rest_height  # noqa: E402
@@ -158,7 +159,7 @@ def _ancestors(parent, i):
 
 
 def test_ellipsoid_polytope_has_exact_extents():
-    v = ellipsoid_vertices((0.03, 0.02, 0.025))
+    v = ellipsoid_points((0.03, 0.02, 0.025), ELLIPSOID_RINGS)
     assert len(v) <= 255
     np.testing.assert_allclose(v.max(axis=0), [0.03, 0.02, 0.025], rtol=1e-12)
     np.testing.assert_allclose(v.min(axis=0), [-0.03, -0.02, -0.025], rtol=1e-12)

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pybullet as p
 
-from bgr.objects.mesh import convex_hull, ellipsoid_points, object_inertia
+from bgr.objects.mesh import convex_hull, ellipsoid_points, hull_points, object_inertia
 from bgr.objects.spec import ObjectPart, ObjectSpec
 from bgr.scene import TableSpec
 
@@ -30,25 +30,10 @@ def xyzw_to_wxyz(q) -> np.ndarray:
     return np.array([q[3], q[0], q[1], q[2]], dtype=float)
 
 
-def ellipsoid_vertices(semi_axes, rings: int = 12, sectors: int = 24) -> np.ndarray:
-    """Points on an ellipsoid whose convex hull approximates it (poles and the +-x, +-y extremes included).
-
-    Bullet has no ellipsoid primitive. With 12 rings and 24 sectors the hull has 266 vertices, its
-    extents along x, y, z are exact and no surface point lies more than 0.9 % of a semi-axis inside.
-    """
-    if sectors % 4:
-        raise ValueError(f"ellipsoid_vertices: sectors must be a multiple of 4, got {sectors}")
-    return ellipsoid_points(semi_axes, rings, sectors)
-
-
-def hull_vertices(spec: ObjectSpec) -> np.ndarray | None:
-    """Convex-hull vertices (object frame, scaled) of an ellipsoid or mesh object; None for Bullet primitives."""
-    if spec.shape == "mesh":
-        v, _ = convex_hull(spec.mesh_file, spec.size[0])
-        return v
-    if spec.shape == "ellipsoid":
-        return ellipsoid_vertices(spec.size)
-    return None
+# Bullet has no ellipsoid primitive. With 12 rings and 24 sectors (bgr.objects.mesh.ellipsoid_points)
+# the hull has 266 vertices, its extents along x, y, z are exact and no surface point lies more than
+# 0.9 % of a semi-axis inside.
+ELLIPSOID_RINGS = 12
 
 
 def hull_obj_file(vertices: np.ndarray, faces: np.ndarray) -> Path:
@@ -86,7 +71,7 @@ def _part_child(part: ObjectPart) -> dict:
     else:   # ellipsoid: the hull of surface points, as for a whole ellipsoid object
         from scipy.spatial import ConvexHull
 
-        pts = ellipsoid_vertices(s)
+        pts = ellipsoid_points(s, ELLIPSOID_RINGS)
         child.update(shapeType=p.GEOM_MESH, fileName=str(hull_obj_file(pts, ConvexHull(pts).simplices)))
     return child
 
@@ -124,7 +109,7 @@ def create_object_shape(spec: ObjectSpec, client: int) -> int:
         sid = p.createCollisionShape(p.GEOM_CAPSULE, radius=float(s[0]), height=2.0 * float(s[1]),
                                      physicsClientId=client)
     else:
-        sid = p.createCollisionShape(p.GEOM_MESH, vertices=hull_vertices(spec).tolist(), physicsClientId=client)
+        sid = p.createCollisionShape(p.GEOM_MESH, vertices=hull_points(spec, ELLIPSOID_RINGS).tolist(), physicsClientId=client)
     if sid < 0:
         raise RuntimeError(f"object {spec.name!r}: PyBullet could not create a {spec.shape} collision shape")
     return sid

@@ -5,7 +5,8 @@ from __future__ import annotations
 import warnings
 
 from bgr.backends.sapien.friction import ROBOT_FRICTION
-from bgr.backends.sapien.shapes import MAX_HULL_VERTICES, object_vertices
+from bgr.backends.sapien.shapes import ELLIPSOID_RINGS, MAX_HULL_VERTICES
+from bgr.objects.mesh import hull_points
 from bgr.objects.mesh import part_spec
 from bgr.scene import SceneSpec
 
@@ -38,7 +39,7 @@ def engine_notes(scene: SceneSpec) -> list[str]:
                      "polytope (exact extents along the axes, surface at most 2.1 % inside, 96 % of the volume); "
                      "mass and inertia are the ellipsoid's")
     big = sorted({o.name for o in scene.objects if any(
-        q.shape == "mesh" and len(object_vertices(q)) > MAX_HULL_VERTICES
+        q.shape == "mesh" and len(hull_points(q, ELLIPSOID_RINGS)) > MAX_HULL_VERTICES
         for q in ((o,) if o.shape != "compound" else tuple(part_spec(p) for p in o.parts)))})
     if big:
         notes.append(f"objects {big}: convex hulls with more than {MAX_HULL_VERTICES} vertices are simplified by "

@@ -10,7 +10,7 @@ import numpy as np
 import sapien
 from sapien import physx
 
-from bgr.objects.mesh import convex_hull, object_inertia, part_spec
+from bgr.objects.mesh import hull_points, object_inertia, part_spec
 from bgr.objects.spec import ObjectSpec
 from bgr.scene import TableSpec
 
@@ -22,29 +22,10 @@ X_TO_Z = sapien.Pose(q=[np.sqrt(0.5), 0.0, np.sqrt(0.5), 0.0])
 MAX_HULL_VERTICES = 255
 
 
-def ellipsoid_vertices(semi_axes, rings: int = 10, sectors: int = 24) -> np.ndarray:
-    """Points on an ellipsoid surface whose hull approximates it; poles and the +-x, +-y extremes are vertices.
-
-    PhysX has no ellipsoid; its convex hull has 2 + (rings - 1) * sectors vertices (218 by default),
-    so the extents along x, y, z are exact; its faces lie at most 2.1 % inside the surface (96 % of the volume).
-    """
-    a, b, c = (float(s) for s in semi_axes)
-    lat = np.pi * np.arange(1, rings) / rings                       # polar angle of the interior rings
-    lon = 2 * np.pi * np.arange(sectors) / sectors                  # sectors % 4 == 0 keeps +-x, +-y
-    st, ct = np.sin(lat)[:, None], np.cos(lat)[:, None]
-    ring = np.stack([st * np.cos(lon), st * np.sin(lon), np.broadcast_to(ct, (rings - 1, sectors))], axis=-1)
-    pts = np.vstack([[[0.0, 0.0, 1.0]], ring.reshape(-1, 3), [[0.0, 0.0, -1.0]]])
-    return pts * np.array([a, b, c])
-
-
-def object_vertices(spec: ObjectSpec) -> np.ndarray | None:
-    """Convex-hull vertices of a mesh or ellipsoid object (object frame, scaled); None for exact primitives."""
-    if spec.shape == "mesh":
-        v, _ = convex_hull(spec.mesh_file, spec.size[0])
-        return v
-    if spec.shape == "ellipsoid":
-        return ellipsoid_vertices(spec.size)
-    return None
+# PhysX has no ellipsoid; with 10 rings and 24 sectors (bgr.objects.mesh.ellipsoid_points) its
+# convex hull has 218 vertices (under the 255-vertex cap), the extents along x, y, z are exact and
+# its faces lie at most 2.1 % inside the surface (96 % of the volume).
+ELLIPSOID_RINGS = 10
 
 
 def object_shapes(spec: ObjectSpec, material: physx.PhysxMaterial) -> list[physx.PhysxCollisionShape]:
@@ -73,7 +54,7 @@ def object_shapes(spec: ObjectSpec, material: physx.PhysxMaterial) -> list[physx
         shape = physx.PhysxCollisionShapeCapsule(float(s[0]), float(s[1]), material)
         shape.set_local_pose(X_TO_Z)
     elif spec.shape in ("ellipsoid", "mesh"):
-        verts = object_vertices(spec).astype(np.float32)
+        verts = hull_points(spec, ELLIPSOID_RINGS).astype(np.float32)
         shape = physx.PhysxCollisionShapeConvexMesh(verts, np.ones(3, dtype=np.float32), material)
     else:  # ObjectSpec validates shapes; a new shape must be added here explicitly
         raise ValueError(f"object {spec.name!r}: shape {spec.shape!r} has no SAPIEN collision shape")

@@ -235,7 +235,13 @@ def rest_height(spec: ObjectSpec) -> float:
 
 
 def ellipsoid_points(semi_axes, rings: int = 12, sectors: int = 24) -> np.ndarray:
-    """Points on an ellipsoid (poles and the +-x, +-y extremes included) whose hull approximates it."""
+    """Points on an ellipsoid (poles and the +-x, +-y extremes included) whose hull approximates it.
+
+    2 + (rings - 1) sectors points; `sectors` must be a multiple of 4 so the +-x, +-y extremes are
+    points and the hull's extents are exact.
+    """
+    if sectors % 4:
+        raise ValueError(f"ellipsoid_points: sectors must be a multiple of 4, got {sectors}")
     lat = np.pi * np.arange(1, rings) / rings
     lon = 2.0 * np.pi * np.arange(sectors) / sectors
     st, ct = np.sin(lat)[:, None], np.cos(lat)[:, None]
@@ -382,3 +388,17 @@ def _quat_to_mat(q) -> np.ndarray:
     return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
                      [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
                      [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+def hull_points(spec: ObjectSpec, ellipsoid_rings: int, sectors: int = 24) -> np.ndarray | None:
+    """Points (object frame, scaled) whose convex hull an engine collides with in place of `spec`.
+
+    A mesh: its hull vertices; an ellipsoid (no engine has one): `ellipsoid_points` with the
+    engine's ring count; None for the primitives engines have exactly.
+    """
+    if spec.shape == "mesh":
+        v, _ = convex_hull(spec.mesh_file, spec.size[0])
+        return v
+    if spec.shape == "ellipsoid":
+        return ellipsoid_points(spec.size, ellipsoid_rings, sectors)
+    return None
