@@ -293,8 +293,13 @@ def _stored_config(folder: Path) -> dict:
 
 
 def _check_same(folder: Path, cfg) -> None:
-    """A variant folder must hold the run that was asked for: same config (budget, beta, teacher hash, ...)."""
-    stored, wanted = _stored_config(folder), _jsonable(asdict(cfg))
+    """A variant folder must hold the run that was asked for: same config (budget, beta, teacher hash, ...).
+
+    The stored config is read as its run would be resumed (`from_dict`: fields added to the config
+    since the run was made take their defaults), so a run made by an older bgr still matches.
+    """
+    stored = _jsonable(asdict(type(cfg).from_dict(_stored_config(folder))))
+    wanted = _jsonable(asdict(cfg))
     diff = sorted(k for k in set(stored) | set(wanted) if stored.get(k) != wanted.get(k))
     if diff:
         detail = ", ".join(f"{k}: {stored.get(k)!r} there, {wanted.get(k)!r} asked" for k in diff)

@@ -214,3 +214,20 @@ def test_variant_runs_are_reused_resumed_or_refused(tmp_path, monkeypatch):
     with pytest.raises(ValueError, match="budget"):
         ensure_variant(v, dataclasses.replace(cfg, budget="16"), folder)
     assert len(calls) == 2
+
+
+def test_variant_folder_check_reads_older_runs_with_defaults_and_refuses_other_runs(tmp_path):
+    """A variant run made before a config field existed still matches; a different run is refused by field."""
+    from dataclasses import asdict, replace
+
+    from bgr.ablate import _check_same, _jsonable
+    from bgr.learn.distill import StudentRunConfig
+    from bgr.learn.run import write_config
+
+    cfg = StudentRunConfig(teacher="/t/policy.pt", teacher_sha256="ab" * 32, budget="0.5M", student_obs="q")
+    older = _jsonable(asdict(cfg))
+    del older["randomization"]                      # written by a bgr from before `--randomize`
+    write_config(tmp_path, older)
+    _check_same(tmp_path, cfg)
+    with pytest.raises(ValueError, match="budget: '0.5M' there, '1M' asked"):
+        _check_same(tmp_path, replace(cfg, budget="1M"))
