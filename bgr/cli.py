@@ -52,6 +52,13 @@ def _perturb_arg(parser: argparse.ArgumentParser) -> None:
                              "friction_factor=1.5 kp_factor=0.5 latency_steps=1; default: nominal")
 
 
+def randomize_arg(parser: argparse.ArgumentParser, what: str) -> None:
+    """`--randomize FIELD=VALUES ...` of `bgr train` and `bgr distill` (parsed by parse_randomization)."""
+    parser.add_argument("--randomize", nargs="+", default=None, metavar="FIELD=VALUES",
+                        help=f"change the domain-randomisation ranges of {what} (bgr.tasks.grasp_lift.Randomization "
+                             "fields), e.g. object_friction=0.4,1.2; stored in RUN/config.json, kept on --resume")
+
+
 def perturbation_of(args: argparse.Namespace):
     """The Perturbation of `--perturb` (SystemExit naming the bad item)."""
     from bgr.tasks.perturbations import parse_perturbation
@@ -267,9 +274,7 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--beta", type=float, default=None,
                        help="synergy blending of Eq. 1 in [0, 1] (0: joint space, 1: on the PCA manifold); "
                             "default 0.5; stored in RUN/config.json and the policy, kept on --resume")
-    train.add_argument("--randomize", nargs="+", default=None, metavar="FIELD=VALUES",
-                       help="change domain-randomisation ranges (bgr.tasks.grasp_lift.Randomization fields), e.g. "
-                            "object_friction=0.4,1.2; stored in RUN/config.json, kept on --resume")
+    randomize_arg(train, "the teacher's episodes")
     train.add_argument("--checkpoint-minutes", type=float, default=5.0, help="checkpoint period; default: %(default)s")
     train.add_argument("--out", type=Path, default=None, help="run folder (default: runs/teacher-DATE)")
     train.add_argument("--resume", type=Path, default=None, help="continue the run in this folder exactly")

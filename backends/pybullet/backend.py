@@ -140,8 +140,6 @@ class PybulletBackend(Backend):
             if remote:
                 self._pool.collect(remote)
 
-
-
     # ---------------------------------------------------------- state
     def reset(self, env_ids, q, object_pose, qd=None, object_velocity=None) -> None:
         ids = world_ids(env_ids, self.num_envs)

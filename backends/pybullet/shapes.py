@@ -109,7 +109,8 @@ def create_object_shape(spec: ObjectSpec, client: int) -> int:
         sid = p.createCollisionShape(p.GEOM_CAPSULE, radius=float(s[0]), height=2.0 * float(s[1]),
                                      physicsClientId=client)
     else:
-        sid = p.createCollisionShape(p.GEOM_MESH, vertices=hull_points(spec, ELLIPSOID_RINGS).tolist(), physicsClientId=client)
+        sid = p.createCollisionShape(p.GEOM_MESH, vertices=hull_points(spec, ELLIPSOID_RINGS).tolist(),
+                                     physicsClientId=client)
     if sid < 0:
         raise RuntimeError(f"object {spec.name!r}: PyBullet could not create a {spec.shape} collision shape")
     return sid

@@ -84,8 +84,6 @@ class SapienBackend(Backend):
             for name, poses in snap.links.items():
                 self._links.setdefault(name, np.zeros((self.num_envs, 7)))[a:b] = poses
 
-
-
     def _split(self, ids: np.ndarray, *arrays) -> list:
         """Per-shard argument tuples (local ids, then each array's rows for them); None for untouched shards."""
         shard = np.searchsorted(self._pool.starts, ids, side="right") - 1

@@ -41,9 +41,9 @@ def add_distill_parser(sub, backend_arg, robot_args, check_backend) -> None:
     p.add_argument("--updates", type=int, default=None, help="Adam steps per iteration")
     p.add_argument("--batch-size", type=int, default=None, help="minibatch size")
     p.add_argument("--lr", type=float, default=None, help="Adam learning rate")
-    p.add_argument("--randomize", nargs="+", default=None, metavar="FIELD=VALUES",
-                   help="change the domain-randomisation ranges of the DAgger rollouts (as for `bgr train`), e.g. "
-                        "object_friction=0.4,1.2; stored in RUN/config.json, kept on --resume")
+    from bgr.cli import randomize_arg
+
+    randomize_arg(p, "the DAgger rollouts")
     p.add_argument("--checkpoint-minutes", type=float, default=5.0, help="checkpoint period; default: %(default)s")
     p.add_argument("--out", type=Path, default=None, help="run folder (default: runs/student-DATE)")
     p.add_argument("--resume", type=Path, default=None, help="continue the run in this folder exactly")
