@@ -1,19 +1,19 @@
 """Batched forward kinematics and geometric Jacobians of a serial chain read from a URDF.
 
-Engine-free (numpy + xml.etree): the arm's low-level controller needs the palm pose and its
+Engine-free (numpy; URDFs read by bgr.robot.urdf): the arm's low-level controller needs the palm pose and its
 Jacobian for damped least-squares IK, and it must be the same on every physics backend.
 """
 
 from __future__ import annotations
 
-import xml.etree.ElementTree as ET
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
 
 import numpy as np
 
-from bgr.geometry import make_transform, rpy_to_mat, rotvec_exp
+from bgr.geometry import make_transform, rotvec_exp
+from bgr.robot.spec import RobotSpecError
+from bgr.robot.urdf import UrdfJoint, UrdfModel, read_urdf
 
 _MOVABLE = ("revolute", "continuous", "prismatic")
 _SUPPORTED = _MOVABLE + ("fixed",)
@@ -23,131 +23,48 @@ class KinematicsError(ValueError):
     """A URDF or chain request is malformed; the message names the file, link or joint."""
 
 
-@dataclass(frozen=True)
-class UrdfJoint:
-    """One URDF joint: its parent->child origin transform, axis (joint frame) and limits."""
-
-    name: str
-    type: str
-    parent: str
-    child: str
-    origin: np.ndarray          # (4, 4) child joint frame in the parent link frame at q = 0
-    axis: np.ndarray            # (3,) unit axis in the joint frame
-    lower: float
-    upper: float
-    velocity: float
-    effort: float
-
-
-def _floats(text: str | None, default: Sequence[float], what: str) -> np.ndarray:
-    if text is None:
-        return np.asarray(default, dtype=float)
+def _read(urdf_path: str | Path) -> UrdfModel:
+    """The URDF's model (bgr.robot.urdf, the one URDF reader), its errors as KinematicsError."""
     try:
-        vals = np.asarray([float(t) for t in text.split()], dtype=float)
-    except ValueError as exc:
-        raise KinematicsError(f"{what}: expected numbers, got {text!r}") from exc
-    if vals.shape != (len(default),):
-        raise KinematicsError(f"{what}: expected {len(default)} numbers, got {text!r}")
-    return vals
-
-
-def parse_urdf_joints(urdf_path: str | Path) -> dict[str, UrdfJoint]:
-    """All joints of a URDF keyed by child link (a URDF tree has one parent joint per link)."""
-    path = Path(urdf_path)
-    if not path.is_file():
-        raise KinematicsError(f"URDF not found: {path}")
-    try:
-        root = ET.parse(path).getroot()
-    except ET.ParseError as exc:
-        raise KinematicsError(f"{path}: not valid XML ({exc})") from exc
-    if root.tag != "robot":
-        raise KinematicsError(f"{path}: root element is <{root.tag}>, expected <robot>")
-    by_child: dict[str, UrdfJoint] = {}
-    for el in root.findall("joint"):
-        name = el.get("name")
-        jtype = el.get("type")
-        where = f"{path}: joint {name!r}"
-        parent, child = el.find("parent"), el.find("child")
-        if name is None or jtype is None or parent is None or child is None:
-            raise KinematicsError(f"{where}: needs name, type, <parent link> and <child link>")
-        origin_el = el.find("origin")
-        xyz = _floats(origin_el.get("xyz") if origin_el is not None else None, (0, 0, 0), f"{where} origin xyz")
-        rpy = _floats(origin_el.get("rpy") if origin_el is not None else None, (0, 0, 0), f"{where} origin rpy")
-        origin = np.eye(4)
-        origin[:3, :3] = rpy_to_mat(rpy)
-        origin[:3, 3] = xyz
-        axis_el = el.find("axis")
-        axis = _floats(axis_el.get("xyz") if axis_el is not None else None, (1, 0, 0), f"{where} axis")
-        if jtype in _MOVABLE:
-            norm = np.linalg.norm(axis)
-            if norm < 1e-12:
-                raise KinematicsError(f"{where}: zero axis")
-            axis = axis / norm
-        lim = el.find("limit")
-        get = (lambda k, d: float(lim.get(k, d))) if lim is not None else (lambda k, d: float(d))
-        lower, upper = (get("lower", -np.inf), get("upper", np.inf)) if jtype != "continuous" else (-np.inf, np.inf)
-        joint = UrdfJoint(name, jtype, parent.get("link"), child.get("link"), origin, axis,
-                          lower, upper, get("velocity", np.inf), get("effort", np.inf))
-        if el.find("mimic") is not None:
-            joint = _mark_mimic(joint)
-        if joint.child in by_child:
-            raise KinematicsError(f"{where}: link {joint.child!r} has two parent joints")
-        by_child[joint.child] = joint
-    return by_child
-
-
-def _mark_mimic(joint: UrdfJoint) -> UrdfJoint:
-    """Mimic joints are typed 'mimic' so that a chain through one fails with a clear error."""
-    return UrdfJoint(joint.name, "mimic", joint.parent, joint.child, joint.origin, joint.axis,
-                     joint.lower, joint.upper, joint.velocity, joint.effort)
+        return read_urdf(urdf_path)
+    except RobotSpecError as exc:
+        raise KinematicsError(str(exc)) from None
 
 
 def urdf_links(urdf_path: str | Path) -> list[str]:
     """Link names of a URDF in file order."""
-    path = Path(urdf_path)
-    if not path.is_file():
-        raise KinematicsError(f"URDF not found: {path}")
-    return [el.get("name") for el in ET.parse(path).getroot().findall("link")]
+    return list(_read(urdf_path).link_names)
 
 
-def _path_joints(by_child: dict[str, UrdfJoint], base_link: str, tip_link: str, where: str) -> list[UrdfJoint]:
+def _path_joints(model: UrdfModel, base_link: str, tip_link: str) -> list[UrdfJoint]:
     """Joints from base_link down to tip_link, base first."""
-    links = {j.child for j in by_child.values()} | {j.parent for j in by_child.values()}
     for name, link in (("base_link", base_link), ("tip_link", tip_link)):
-        if link not in links:
-            raise KinematicsError(f"{where}: {name} {link!r} is not a link of the URDF "
-                                  f"(links: {sorted(links)})")
-    chain: list[UrdfJoint] = []
-    link = tip_link
-    while link != base_link:
-        if link not in by_child:
-            raise KinematicsError(f"{where}: base_link {base_link!r} is not an ancestor of tip_link {tip_link!r}")
-        joint = by_child[link]
-        chain.append(joint)
-        link = joint.parent
-    return chain[::-1]
+        if link not in model.links:
+            raise KinematicsError(f"{model.source}: {name} {link!r} is not a link of the URDF "
+                                  f"(links: {sorted(model.links)})")
+    chain = model.chain(base_link, tip_link)
+    if chain is None:
+        raise KinematicsError(f"{model.source}: base_link {base_link!r} is not an ancestor of tip_link {tip_link!r}")
+    return chain
 
 
 def fixed_transform(urdf_path: str | Path, from_link: str, to_link: str) -> np.ndarray:
     """4x4 pose of `to_link` in `from_link` when every joint between them is fixed."""
-    where = f"{urdf_path}"
-    chain = _path_joints(parse_urdf_joints(urdf_path), from_link, to_link, where)
+    model = _read(urdf_path)
     T = np.eye(4)
-    for j in chain:
+    for j in _path_joints(model, from_link, to_link):
         if j.type != "fixed":
-            raise KinematicsError(f"{where}: joint {j.name!r} ({j.type}) between {from_link!r} and "
+            raise KinematicsError(f"{model.source}: joint {j.name!r} ({j.type}) between {from_link!r} and "
                                   f"{to_link!r} is not fixed")
         T = T @ j.origin
     return T
 
 
-def urdf_root_link(urdf_path: str | Path) -> str:
-    """The one link of a URDF that is no joint's child."""
-    by_child = parse_urdf_joints(urdf_path)
-    roots = [l for l in urdf_links(urdf_path) if l not in by_child]
-    if len(roots) != 1:
-        raise KinematicsError(f"{urdf_path}: expected one root link, found {roots}")
-    return roots[0]
+def _limits(j: UrdfJoint) -> tuple[float, float, float, float]:
+    """lower, upper, velocity, effort of a movable joint; infinite where the URDF gives none."""
+    get = lambda v, default: default if v is None else v
+    lower, upper = (-np.inf, np.inf) if j.type == "continuous" else (get(j.lower, -np.inf), get(j.upper, np.inf))
+    return lower, upper, get(j.velocity, np.inf), get(j.effort, np.inf)
 
 
 def _axis_transforms(axis: np.ndarray, q: np.ndarray, prismatic: bool) -> np.ndarray:
@@ -196,16 +113,17 @@ class SerialChain:
 
         base_pos/quat: world pose of base_link. tip_offset_pos/quat: the tip frame in tip_link.
         """
-        where = f"{urdf_path}"
-        chain = _path_joints(parse_urdf_joints(urdf_path), base_link, tip_link, where)
+        model = _read(urdf_path)
+        chain = _path_joints(model, base_link, tip_link)
         for j in chain:
-            if j.type not in _SUPPORTED:
-                raise KinematicsError(f"{where}: joint {j.name!r} on the chain {base_link!r} -> {tip_link!r} "
-                                      f"has type {j.type!r}; supported: {_SUPPORTED}")
+            if j.type not in _SUPPORTED or j.mimic:
+                kind = "mimic" if j.mimic else j.type
+                raise KinematicsError(f"{model.source}: joint {j.name!r} on the chain {base_link!r} -> {tip_link!r} "
+                                      f"is of type {kind!r}; supported: {_SUPPORTED}")
         movable = [j for j in chain if j.type in _MOVABLE]
         found = [j.name for j in movable]
         if tuple(found) != tuple(joint_names):
-            raise KinematicsError(f"{where}: movable joints from {base_link!r} to {tip_link!r} are {found}, "
+            raise KinematicsError(f"{model.source}: movable joints from {base_link!r} to {tip_link!r} are {found}, "
                                   f"expected joint_names {list(joint_names)}")
         pre, acc = [], np.eye(4)
         for j in chain:
@@ -215,10 +133,11 @@ class SerialChain:
                 acc = np.eye(4)
         post = acc @ make_transform(tip_offset_pos, tip_offset_quat)
         n = len(movable)
-        return cls(found, np.asarray(pre).reshape(n, 4, 4), np.asarray([j.axis for j in movable]).reshape(n, 3),
+        axes = [np.asarray(j.axis, dtype=float) / np.linalg.norm(j.axis) for j in movable]
+        lower, upper, velocity, effort = (np.reshape([_limits(j)[k] for j in movable], n) for k in range(4))
+        return cls(found, np.asarray(pre).reshape(n, 4, 4), np.asarray(axes).reshape(n, 3),
                    [j.type == "prismatic" for j in movable], post, make_transform(base_pos, base_quat),
-                   lower=[j.lower for j in movable], upper=[j.upper for j in movable],
-                   velocity=[j.velocity for j in movable], effort=[j.effort for j in movable])
+                   lower=lower, upper=upper, velocity=velocity, effort=effort)
 
     def with_tip_offset(self, T_offset: np.ndarray) -> "SerialChain":
         """Same chain whose tip frame is moved by T_offset (4x4, expressed in the current tip frame)."""
@@ -290,7 +209,7 @@ def palm_chain(spec) -> SerialChain:
                 raise KinematicsError(f"palm_chain: description part {p.file} has no parent_link")
             chain = SerialChain.from_urdf(arm_urdf, spec.base_link, p.parent_link, spec.arm.joints, **mount)
             offset = (make_transform(p.pos, p.quat)
-                      @ fixed_transform(p.file, urdf_root_link(p.file), palm.link) @ palm_T)
+                      @ fixed_transform(p.file, _read(p.file).root, palm.link) @ palm_T)
             return chain.with_tip_offset(offset)
     raise KinematicsError(f"palm_chain: palm link {palm.link!r} is in none of the description files "
                           f"{[str(p.file) for p in parts]}")

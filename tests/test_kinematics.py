@@ -149,7 +149,7 @@ def test_chain_request_errors(planar):
         SerialChain.from_urdf(planar, "base", "nowhere", ["j1"])
     with pytest.raises(KinematicsError, match="not an ancestor"):
         SerialChain.from_urdf(planar, "tip", "base", [])
-    with pytest.raises(KinematicsError, match="URDF not found"):
+    with pytest.raises(KinematicsError, match="URDF file not found"):
         SerialChain.from_urdf(planar.parent / "missing.urdf", "base", "tip", [])
     with pytest.raises(KinematicsError, match="'j2' .* is not fixed"):
         fixed_transform(planar, "l1", "l2")
@@ -157,6 +157,16 @@ def test_chain_request_errors(planar):
     chain = SerialChain.from_urdf(planar, "base", "tip", ["j1", "j2", "j3"])
     with pytest.raises(ValueError, match=r"shape \(N, 3\)"):
         chain.fk(np.zeros(3))
+
+
+def test_chain_through_a_mimic_joint_is_refused(tmp_path):
+    mimic = PLANAR_URDF.replace('<joint name="j2" type="continuous"><parent link="l1b"/><child link="l2"/>',
+                                '<joint name="j2" type="continuous"><parent link="l1b"/><child link="l2"/>'
+                                '<mimic joint="j1" multiplier="1"/>')
+    path = tmp_path / "mimic.urdf"
+    path.write_text(mimic)
+    with pytest.raises(KinematicsError, match="'j2' .* of type 'mimic'"):
+        SerialChain.from_urdf(path, "base", "tip", ["j1", "j2", "j3"])
 
 
 def test_rizon_fk_matches_yourdfpy():

@@ -208,6 +208,16 @@ def test_rules_name_the_failing_cells(spec, files):
     assert by["physics_faults"]["failures"][0].startswith("mujoco/latency 1: 3/64")
 
 
+def test_plan_of_named_perturbations_or_none():
+    cells = plan_cells(ENGINES, "mujoco", perturbations=("friction x0.5", "kp x2"))
+    assert [(c.engine, c.name) for c in cells[:len(ENGINES)]] == [(e, "nominal") for e in ENGINES]
+    assert [c.name for c in cells[len(ENGINES):]] == ["kp x2", "friction x0.5"] * len(ENGINES)   # sweep order
+    nominal_only = plan_cells(ENGINES, "mujoco", nominal_episodes=200, perturbations=("none",))
+    assert [(c.engine, c.name, c.episodes) for c in nominal_only] == [(e, "nominal", 200) for e in ENGINES]
+    with pytest.raises(ValueError, match="expected 'none' or names"):
+        plan_cells(ENGINES, "mujoco", perturbations=("friction x3",))
+
+
 def test_quick_plans_never_certify():
     cells = plan_cells(ENGINES, "mujoco", quick=True)
     fake = [{"engine": c.engine, "perturbation": c.name, "episodes": c.episodes, "retained": 1.0,

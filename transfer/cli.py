@@ -37,7 +37,8 @@ def add_transfer_parser(sub, robot_args) -> None:
     p.add_argument("--nominal-episodes", type=int, default=None,
                    help="episodes per nominal cell (default: 200; quick: 32 on MuJoCo, 24 elsewhere)")
     p.add_argument("--perturbations", nargs="+", default=None, metavar="NAME",
-                   help=f"only these sweep cells (names as in the report: {', '.join(SWEEP_NAMES)})")
+                   help=f"only these sweep cells (names as in the report: {', '.join(SWEEP_NAMES)}); "
+                        "'none': the nominal engine matrix only")
     p.add_argument("--seed", type=int, default=0, help="one seed for every cell; default: %(default)s")
     p.add_argument("--window", type=float, default=None, help="evaluation window in s (default: the protocol's 30 s)")
     p.add_argument("--training-engine", default=None,

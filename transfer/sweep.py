@@ -76,12 +76,15 @@ def slug(name: str) -> str:
 
 
 def select_perturbations(names: list[str] | tuple[str, ...] | None) -> tuple[Perturbation, ...]:
-    """The sweep entries named in `names` (None: all), in sweep order; unknown names are an error."""
+    """The sweep entries named in `names` (None: all; ["none"]: no sweep, the engine matrix only), in sweep order."""
     if names is None:
         return SWEEP
+    if list(names) == ["none"]:
+        return ()
     unknown = [n for n in names if n not in SWEEP_NAMES]
     if unknown:
-        raise ValueError(f"perturbations: unknown {unknown[0]!r}; expected names from: {', '.join(SWEEP_NAMES)}")
+        raise ValueError(f"perturbations: unknown {unknown[0]!r}; expected 'none' or names from: "
+                         f"{', '.join(SWEEP_NAMES)}")
     return tuple(p for p in SWEEP if p.name in set(names))
 
 

@@ -83,8 +83,8 @@ class PybulletBackend(Backend):
         self.num_workers = min(num_threads or available_cpus(), self.num_envs)
         nlinks = 0
         if self._urdf is not None:
-            from bgr.kinematics import urdf_links
-            nlinks = len(urdf_links(self._urdf))
+            from bgr.robot.urdf import read_urdf   # simulator-free description layer
+            nlinks = len(read_urdf(self._urdf).links)
         self._layout = state_layout(self.num_envs, self.nq, len(self.contact_link_names), max(nlinks, 1))
         object_indices = np.arange(self.num_envs) % len(scene.objects)
         self._object_index = object_indices.copy()

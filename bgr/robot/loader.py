@@ -19,6 +19,7 @@ import numpy as np
 import yaml
 
 from bgr.control.synergy import SynergyBasis
+from bgr.geometry import rpy_to_mat
 from bgr.robot.spec import (
     DescriptionPart,
     FrameSpec,
@@ -33,7 +34,6 @@ from bgr.robot.urdf import (
     composed_model,
     matrix_to_quat,
     read_urdf,
-    rpy_to_matrix,
 )
 
 PACKAGE = "bgr.robots"
@@ -168,7 +168,7 @@ class _Reader:
             raise self.error(f"{prefix}quat", "give either rpy or quat, not both")
         quat = (1.0, 0.0, 0.0, 0.0)
         if "rpy" in value:
-            quat = matrix_to_quat(rpy_to_matrix(self.vector(value["rpy"], f"{prefix}rpy", 3)))
+            quat = matrix_to_quat(rpy_to_mat(self.vector(value["rpy"], f"{prefix}rpy", 3)))
         elif "quat" in value:
             q = np.array(self.vector(value["quat"], f"{prefix}quat", 4))
             norm = float(np.linalg.norm(q))

@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING, Iterable, Sequence
 
 import numpy as np
 
+from bgr.geometry import rpy_to_mat
 from bgr.robot.spec import DescriptionPart, RobotSpecError
 
 if TYPE_CHECKING:
@@ -35,19 +36,8 @@ FRAME_INERTIA = 1e-10      # kg m^2
 # ----------------------------------------------------------------------------- rotations
 
 
-def rpy_to_matrix(rpy: Sequence[float]) -> np.ndarray:
-    """URDF roll-pitch-yaw (fixed axes x, y, z) to a rotation matrix: R = Rz(yaw) Ry(pitch) Rx(roll)."""
-    r, p, y = (float(v) for v in rpy)
-    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
-    return np.array([
-        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-        [-sp, cp * sr, cp * cr],
-    ])
-
-
 def matrix_to_rpy(R: np.ndarray) -> tuple[float, float, float]:
-    """Inverse of `rpy_to_matrix` (pitch in [-pi/2, pi/2]; yaw = 0 at gimbal lock)."""
+    """Inverse of `bgr.geometry.rpy_to_mat` (pitch in [-pi/2, pi/2]; yaw = 0 at gimbal lock)."""
     pitch = math.asin(max(-1.0, min(1.0, -float(R[2, 0]))))
     if abs(math.cos(pitch)) > 1e-9:
         return math.atan2(R[2, 1], R[2, 2]), pitch, math.atan2(R[1, 0], R[0, 0])
@@ -114,11 +104,12 @@ class UrdfJoint:
     velocity: float | None
     damping: float
     friction: float
+    mimic: bool = False         # follows another joint (<mimic>): not an independent degree of freedom
 
     @property
     def origin(self) -> np.ndarray:
         """Child frame in the parent link frame at zero joint position (4x4)."""
-        return transform(self.xyz, rpy_to_matrix(self.rpy))
+        return transform(self.xyz, rpy_to_mat(self.rpy))
 
     def motion(self, q: float) -> np.ndarray:
         """Transform added by the joint at position q (4x4, in the joint frame)."""
@@ -269,6 +260,7 @@ def model_from_element(robot: ET.Element, source: str) -> UrdfModel:
             _opt_float(limit, "lower", where), _opt_float(limit, "upper", where),
             _opt_float(limit, "effort", where), _opt_float(limit, "velocity", where),
             _opt_float(dyn, "damping", where) or 0.0, _opt_float(dyn, "friction", where) or 0.0,
+            mimic=el.find("mimic") is not None,
         )
     children = [j.child for j in joints.values()]
     for c in set(children):
