@@ -48,6 +48,15 @@ def object_poses(name: str, x, n: int, *, normalize: bool = True) -> np.ndarray:
     return pose
 
 
+def servo_gains(kp, kd, n: int, nq: int) -> tuple[np.ndarray, np.ndarray]:
+    """The (n, nq) servo gains of `Backend.set_gains`: finite and non-negative."""
+    kp = float_rows("set_gains(kp)", kp, n, nq)
+    kd = float_rows("set_gains(kd)", kd, n, nq)
+    if np.any(kp < 0) or np.any(kd < 0):
+        raise ValueError("set_gains: kp and kd must be >= 0")
+    return kp, kd
+
+
 def joint_commands(q_cmd, qd_cmd, num_envs: int, nq: int) -> tuple[np.ndarray, np.ndarray]:
     """The (num_envs, T, nq) position and velocity commands of `Backend.step`, T >= 1, finite."""
     q_cmd = np.asarray(q_cmd, dtype=np.float64)

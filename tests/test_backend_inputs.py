@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from bgr.backends import available_backends
-from bgr.backends.inputs import float_rows, joint_commands, world_ids
+from bgr.backends.inputs import float_rows, joint_commands, servo_gains, world_ids
 from bgr.objects.library import default_objects
 from bgr.scene import SceneSpec
 
@@ -45,6 +45,12 @@ def test_float_rows_and_joint_commands_name_the_argument():
     bad[1, 2, 0] = np.inf
     with pytest.raises(ValueError, match="finite"):
         joint_commands(bad, q, 2, 3)
+    kp, kd = servo_gains([[1.0, 2.0]], [[0.0, 0.1]], 1, 2)
+    assert kp.shape == kd.shape == (1, 2)
+    with pytest.raises(ValueError, match="kp and kd must be >= 0"):
+        servo_gains([[1.0, 2.0]], [[0.0, -0.1]], 1, 2)
+    with pytest.raises(ValueError, match=r"set_gains\(kd\): expected shape \(1, 2\)"):
+        servo_gains([[1.0, 2.0]], [0.0, 0.1], 1, 2)
 
 
 @pytest.mark.parametrize("engine", available_backends())
@@ -63,5 +69,7 @@ def test_every_engine_refuses_duplicate_worlds_and_nonfinite_poses(engine):
         pose[1, 0] = np.nan
         with pytest.raises(ValueError, match="finite"):
             b.reset([0, 1], np.zeros((2, 0)), pose)
+        with pytest.raises(ValueError, match=r"set_gains\(kp\): expected shape \(2, 0\)"):
+            b.set_gains([0, 1], np.zeros((1, 0)), np.zeros((2, 0)))
     finally:
         b.close()

@@ -20,7 +20,7 @@ import mujoco.batch as mjb
 import numpy as np
 
 from bgr.backends.base import Backend, Contacts
-from bgr.backends.inputs import float_rows, joint_commands, object_poses, world_ids
+from bgr.backends.inputs import float_rows, joint_commands, object_poses, servo_gains, world_ids
 from bgr.backends.mujoco.scene import (
     SceneLayout, VariantCompiler, layout_signature, pd_actuator_params, scene_layout,
 )
@@ -139,10 +139,7 @@ class MujocoBackend(Backend):
 
     def set_gains(self, env_ids, kp, kd) -> None:
         ids = world_ids(env_ids, self.num_envs)
-        kp = float_rows("set_gains(kp)", kp, len(ids), self.nq)
-        kd = float_rows("set_gains(kd)", kd, len(ids), self.nq)
-        if np.any(kp < 0) or np.any(kd < 0):
-            raise ValueError("set_gains: kp and kd must be >= 0")
+        kp, kd = servo_gains(kp, kd, len(ids), self.nq)
         self._kp[ids], self._kd[ids] = kp, kd
         for i in ids:
             self._write_gains(int(i))

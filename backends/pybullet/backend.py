@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from bgr.backends.base import Backend, Contacts
-from bgr.backends.inputs import float_rows, joint_commands, object_poses, world_ids
+from bgr.backends.inputs import float_rows, joint_commands, object_poses, servo_gains, world_ids
 from bgr.backends.pybullet import params
 from bgr.backends.pybullet.group import (
     FAULT_REASONS, StateArrays, WorldGroup, state_arrays, state_layout, state_nbytes,
@@ -161,10 +161,7 @@ class PybulletBackend(Backend):
 
     def set_gains(self, env_ids, kp, kd) -> None:
         ids = world_ids(env_ids, self.num_envs)
-        kp = float_rows("set_gains(kp)", kp, len(ids), self.nq)
-        kd = float_rows("set_gains(kd)", kd, len(ids), self.nq)
-        if np.any(kp < 0) or np.any(kd < 0):
-            raise ValueError("set_gains: kp and kd must be >= 0")
+        kp, kd = servo_gains(kp, kd, len(ids), self.nq)
         if len(ids):
             self._call("set_gains", ids, kp, kd)
             self._kp[ids], self._kd[ids] = kp, kd

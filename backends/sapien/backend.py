@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from bgr.backends.base import Backend, Contacts
-from bgr.backends.inputs import float_rows, joint_commands, object_poses, world_ids
+from bgr.backends.inputs import float_rows, joint_commands, object_poses, servo_gains, world_ids
 from bgr.backends.sapien.friction import ROBOT_FRICTION
 from bgr.backends.sapien.notes import SapienFidelityWarning, warn_engine_notes
 from bgr.backends.sapien.pool import ShardPool
@@ -110,10 +110,7 @@ class SapienBackend(Backend):
 
     def set_gains(self, env_ids, kp, kd) -> None:
         ids = world_ids(env_ids, self.num_envs)
-        kp = float_rows("set_gains kp", kp, len(ids), self.nq)
-        kd = float_rows("set_gains kd", kd, len(ids), self.nq)
-        if np.any(kp < 0) or np.any(kd < 0):
-            raise ValueError("set_gains: kp and kd must be >= 0")
+        kp, kd = servo_gains(kp, kd, len(ids), self.nq)
         self._pool.call("set_gains", self._split(ids, kp, kd))
 
     def step(self, q_cmd, qd_cmd) -> None:
