@@ -1,7 +1,7 @@
 """Batched forward kinematics and geometric Jacobians of a serial chain read from a URDF.
 
-Engine-free (numpy; URDFs read by bgr.robot.urdf): the arm's low-level controller needs the palm pose and its
-Jacobian for damped least-squares IK, and it must be the same on every physics backend.
+Engine-free (numpy; the URDF read by bgr.robot.urdf): the arm's low-level controller needs the palm
+pose and its Jacobian for damped least-squares IK, and it must be the same on every physics backend.
 """
 
 from __future__ import annotations
@@ -134,10 +134,10 @@ class SerialChain:
         post = acc @ make_transform(tip_offset_pos, tip_offset_quat)
         n = len(movable)
         axes = [np.asarray(j.axis, dtype=float) / np.linalg.norm(j.axis) for j in movable]
-        lower, upper, velocity, effort = (np.reshape([_limits(j)[k] for j in movable], n) for k in range(4))
+        limits = np.array([_limits(j) for j in movable]).reshape(n, 4)
         return cls(found, np.asarray(pre).reshape(n, 4, 4), np.asarray(axes).reshape(n, 3),
                    [j.type == "prismatic" for j in movable], post, make_transform(base_pos, base_quat),
-                   lower=lower, upper=upper, velocity=velocity, effort=effort)
+                   lower=limits[:, 0], upper=limits[:, 1], velocity=limits[:, 2], effort=limits[:, 3])
 
     def with_tip_offset(self, T_offset: np.ndarray) -> "SerialChain":
         """Same chain whose tip frame is moved by T_offset (4x4, expressed in the current tip frame)."""
