@@ -28,6 +28,7 @@ from pathlib import Path
 from bgr.io import atomic_write_json, atomic_write_text
 from bgr.learn.run import parse_budget
 from bgr.tasks.perturbations import Perturbation
+from bgr.provenance import report_path
 
 BLOCKS = ("pca", "obs", "controller")
 BLOCK_TITLES = {"pca": "Action space (PCA)", "obs": "Student observation", "controller": "Controller parameters"}
@@ -500,7 +501,7 @@ def _table_json(settings, rows, cells, records, method, kind, method_sha, teache
         "complete": final and all(r.cell in cells for r in rows),
         "bgr_version": version, "command": command_of(settings), "robot": robot_name,
         "settings": asdict(settings),
-        "method": {"policy": settings.policy, "kind": kind, "file": str(method.source), "sha256": method_sha,
+        "method": {"policy": settings.policy, "kind": kind, "file": report_path(method.source), "sha256": method_sha,
                    "beta": float(method.beta), "student_obs": getattr(method, "student_obs", None)},
         "variant_teacher": teacher, "variants": records, "rows": out_rows})
 

@@ -168,7 +168,9 @@ def test_controller_block_end_to_end_on_mujoco(tmp_path, monkeypatch):
     result = run_ablation(settings)
     assert [p.name for p in calls] == ["kp x2", "kp x0.5", "v_max x2", "v_max x0.5"]
     assert not (tmp_path / "abl" / "train").exists()                       # nothing was trained
-    sha = hashlib.sha256(Path(result["method"]["file"]).read_bytes()).hexdigest()
+    assert result["method"]["file"] == "bgr/policies/bgr-default/student.pt"   # its place in the package
+    import bgr.policies
+    sha = hashlib.sha256((Path(bgr.policies.__path__[0]) / "bgr-default" / "student.pt").read_bytes()).hexdigest()
     table = (tmp_path / "abl" / "table3.md").read_text()
     for row in result["rows"]:
         cell = json.loads((tmp_path / "abl" / "cells" / f"{row['cell']}.json").read_text())
