@@ -48,6 +48,38 @@ def object_poses(name: str, x, n: int, *, normalize: bool = True) -> np.ndarray:
     return pose
 
 
+def object_choice(object_index, scale, n: int, num_objects: int) -> tuple[np.ndarray, np.ndarray]:
+    """`Backend.set_object`'s (n,) indices into the scene's objects and (n,) scales > 0 (ones when None)."""
+    idx = np.asarray(object_index)
+    if idx.size and not np.issubdtype(idx.dtype, np.integer):
+        raise TypeError(f"set_object(object_index): expected integer indices, got dtype {idx.dtype}")
+    idx = idx.astype(np.int64).reshape(-1)
+    if idx.shape != (n,):
+        raise ValueError(f"set_object(object_index): expected shape ({n},), got {idx.shape}")
+    if idx.size and (idx.min() < 0 or idx.max() >= num_objects):
+        raise IndexError(f"set_object(object_index): expected values in [0, {num_objects}), got {idx.tolist()}")
+    scale = np.ones(n) if scale is None else float_rows("set_object(scale)", np.reshape(scale, -1), n)
+    if np.any(scale <= 0):
+        raise ValueError("set_object(scale): expected factors > 0")
+    return idx, scale
+
+
+def object_masses(mass, n: int) -> np.ndarray:
+    """`Backend.set_object_mass`'s (n,) masses, finite and > 0 kg."""
+    mass = float_rows("set_object_mass(mass)", np.reshape(mass, -1), n)
+    if np.any(mass <= 0):
+        raise ValueError("set_object_mass(mass): expected masses > 0 kg")
+    return mass
+
+
+def object_frictions(friction, n: int) -> np.ndarray:
+    """`Backend.set_object_friction`'s (n,) sliding friction coefficients, finite and >= 0."""
+    friction = float_rows("set_object_friction(friction)", np.reshape(friction, -1), n)
+    if np.any(friction < 0):
+        raise ValueError("set_object_friction(friction): expected coefficients >= 0")
+    return friction
+
+
 def servo_gains(kp, kd, n: int, nq: int) -> tuple[np.ndarray, np.ndarray]:
     """The (n, nq) servo gains of `Backend.set_gains`: finite and non-negative."""
     kp = float_rows("set_gains(kp)", kp, n, nq)

@@ -4,7 +4,9 @@ import numpy as np
 import pytest
 
 from bgr.backends import available_backends
-from bgr.backends.inputs import float_rows, joint_commands, servo_gains, world_ids
+from bgr.backends.inputs import (
+    float_rows, joint_commands, object_choice, object_frictions, object_masses, servo_gains, world_ids,
+)
 from bgr.objects.library import default_objects
 from bgr.scene import SceneSpec
 
@@ -53,6 +55,26 @@ def test_float_rows_and_joint_commands_name_the_argument():
         servo_gains([[1.0, 2.0]], [0.0, 0.1], 1, 2)
 
 
+def test_object_choice_masses_and_frictions():
+    idx, scale = object_choice([2, 0], None, 2, 3)
+    np.testing.assert_array_equal(idx, [2, 0])
+    np.testing.assert_array_equal(scale, [1.0, 1.0])
+    np.testing.assert_array_equal(object_choice(1, 0.9, 1, 3)[1], [0.9])         # scalars for one world
+    for args, error, words in [(([3], None), IndexError, "values in [0, 3), got [3]"),
+                               (([0.5], None), TypeError, "integer indices"),
+                               (([0, 1], None), ValueError, r"object_index\): expected shape \(1,\)"),
+                               (([0], [0.0]), ValueError, "factors > 0")]:
+        with pytest.raises(error, match=words):
+            object_choice(*args[:1], args[1], 1, 3)
+    with pytest.raises(ValueError, match=r"masses > 0 kg"):
+        object_masses([0.1, 0.0], 2)
+    with pytest.raises(ValueError, match="finite"):
+        object_masses([np.nan], 1)
+    with pytest.raises(ValueError, match="coefficients >= 0"):
+        object_frictions([-0.1], 1)
+    np.testing.assert_array_equal(object_frictions(0.0, 1), [0.0])
+
+
 @pytest.mark.parametrize("engine", available_backends())
 def test_every_engine_refuses_duplicate_worlds_and_nonfinite_poses(engine):
     import warnings
@@ -71,5 +93,11 @@ def test_every_engine_refuses_duplicate_worlds_and_nonfinite_poses(engine):
             b.reset([0, 1], np.zeros((2, 0)), pose)
         with pytest.raises(ValueError, match=r"set_gains\(kp\): expected shape \(2, 0\)"):
             b.set_gains([0, 1], np.zeros((1, 0)), np.zeros((2, 0)))
+        with pytest.raises(IndexError, match=r"set_object\(object_index\): expected values in \[0, 1\)"):
+            b.set_object([0], [1])
+        with pytest.raises(ValueError, match=r"set_object_mass\(mass\): expected masses > 0 kg"):
+            b.set_object_mass([0, 1], [0.1, -1.0])
+        with pytest.raises(ValueError, match=r"set_object_friction\(friction\): expected shape \(2,\)"):
+            b.set_object_friction([0, 1], [0.5])
     finally:
         b.close()

@@ -20,7 +20,9 @@ import mujoco.batch as mjb
 import numpy as np
 
 from bgr.backends.base import Backend, Contacts
-from bgr.backends.inputs import float_rows, joint_commands, object_poses, servo_gains, world_ids
+from bgr.backends.inputs import (
+    float_rows, joint_commands, object_choice, object_frictions, object_masses, object_poses, servo_gains, world_ids,
+)
 from bgr.backends.mujoco.scene import (
     SceneLayout, VariantCompiler, layout_signature, pd_actuator_params, scene_layout,
 )
@@ -281,14 +283,7 @@ class MujocoBackend(Backend):
 
     def set_object(self, env_ids, object_index, scale=None) -> None:
         ids = world_ids(env_ids, self.num_envs)
-        idx = np.atleast_1d(np.asarray(object_index, dtype=np.int64))
-        sc = np.ones(len(ids)) if scale is None else np.atleast_1d(np.asarray(scale, dtype=float))
-        if idx.shape != ids.shape or sc.shape != ids.shape:
-            raise ValueError(f"set_object: object_index and scale must have shape {ids.shape}")
-        if idx.size and (idx.min() < 0 or idx.max() >= len(self.scene.objects)):
-            raise IndexError(f"set_object: object_index must be in [0, {len(self.scene.objects)})")
-        if np.any(sc <= 0):
-            raise ValueError("set_object: scale must be > 0")
+        idx, sc = object_choice(object_index, scale, len(ids), len(self.scene.objects))
         for i, k, s in zip(ids, idx, sc):
             self.models[i] = copy.copy(self._variant(int(k), float(s)))
             self._object_index[i], self._object_scale[i] = k, s
@@ -298,9 +293,7 @@ class MujocoBackend(Backend):
 
     def set_object_mass(self, env_ids, mass) -> None:
         ids = world_ids(env_ids, self.num_envs)
-        mass = np.atleast_1d(np.asarray(mass, dtype=float))
-        if mass.shape != ids.shape or np.any(~(mass > 0)):
-            raise ValueError(f"set_object_mass: expected {ids.shape} positive masses, got {mass}")
+        mass = object_masses(mass, len(ids))
         b = self.layout.object_body
         for i, mi in zip(ids, mass):
             m = self.models[i]
@@ -312,9 +305,7 @@ class MujocoBackend(Backend):
 
     def set_object_friction(self, env_ids, friction) -> None:
         ids = world_ids(env_ids, self.num_envs)
-        friction = np.atleast_1d(np.asarray(friction, dtype=float))
-        if friction.shape != ids.shape or np.any(~(friction >= 0)):
-            raise ValueError(f"set_object_friction: expected {ids.shape} non-negative values, got {friction}")
+        friction = object_frictions(friction, len(ids))
         g = self.layout.object_geoms          # every part of a compound (and the disabled slots)
         for i, f in zip(ids, friction):
             self.models[i].geom_friction[g, 0] = f

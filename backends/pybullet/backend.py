@@ -25,7 +25,9 @@ from pathlib import Path
 import numpy as np
 
 from bgr.backends.base import Backend, Contacts
-from bgr.backends.inputs import float_rows, joint_commands, object_poses, servo_gains, world_ids
+from bgr.backends.inputs import (
+    float_rows, joint_commands, object_choice, object_frictions, object_masses, object_poses, servo_gains, world_ids,
+)
 from bgr.backends.pybullet import params
 from bgr.backends.pybullet.group import (
     FAULT_REASONS, StateArrays, WorldGroup, state_arrays, state_layout, state_nbytes,
@@ -230,31 +232,20 @@ class PybulletBackend(Backend):
 
     def set_object(self, env_ids, object_index, scale=None) -> None:
         ids = world_ids(env_ids, self.num_envs)
-        idx = np.asarray(object_index).astype(int).reshape(-1)
-        if idx.shape != ids.shape:
-            raise ValueError(f"set_object(object_index): expected shape {ids.shape}, got {idx.shape}")
-        if np.any((idx < 0) | (idx >= len(self.scene.objects))):
-            raise IndexError(f"set_object(object_index): expected values in [0, {len(self.scene.objects)})")
-        scale = np.ones(len(ids)) if scale is None else float_rows("set_object(scale)", scale, len(ids), None)
-        if np.any(scale <= 0):
-            raise ValueError("set_object(scale): expected values > 0")
+        idx, scale = object_choice(object_index, scale, len(ids), len(self.scene.objects))
         if len(ids):
             self._call("set_object", ids, idx, scale)
             self._object_index[ids], self._object_scale[ids] = idx, scale
 
     def set_object_mass(self, env_ids, mass) -> None:
         ids = world_ids(env_ids, self.num_envs)
-        mass = float_rows("set_object_mass(mass)", mass, len(ids), None)
-        if np.any(mass <= 0):
-            raise ValueError("set_object_mass: masses must be > 0")
+        mass = object_masses(mass, len(ids))
         if len(ids):
             self._call("set_object_mass", ids, mass)
 
     def set_object_friction(self, env_ids, friction) -> None:
         ids = world_ids(env_ids, self.num_envs)
-        friction = float_rows("set_object_friction(friction)", friction, len(ids), None)
-        if np.any(friction < 0):
-            raise ValueError("set_object_friction: friction must be >= 0")
+        friction = object_frictions(friction, len(ids))
         if len(ids):
             self._call("set_object_friction", ids, friction)
 

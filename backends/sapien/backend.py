@@ -16,7 +16,9 @@ from pathlib import Path
 import numpy as np
 
 from bgr.backends.base import Backend, Contacts
-from bgr.backends.inputs import float_rows, joint_commands, object_poses, servo_gains, world_ids
+from bgr.backends.inputs import (
+    float_rows, joint_commands, object_choice, object_frictions, object_masses, object_poses, servo_gains, world_ids,
+)
 from bgr.backends.sapien.friction import ROBOT_FRICTION
 from bgr.backends.sapien.notes import SapienFidelityWarning, warn_engine_notes
 from bgr.backends.sapien.pool import ShardPool
@@ -175,30 +177,17 @@ class SapienBackend(Backend):
 
     def set_object(self, env_ids, object_index, scale=None) -> None:
         ids = world_ids(env_ids, self.num_envs)
-        idx = np.asarray(object_index, dtype=np.int64).reshape(-1)
-        if idx.shape != ids.shape:
-            raise ValueError(f"set_object object_index: expected {len(ids)} indices, got {idx.shape}")
-        if idx.size and (idx.min() < 0 or idx.max() >= len(self.scene.objects)):
-            raise IndexError(f"set_object object_index: expected values in [0, {len(self.scene.objects)}), "
-                             f"got {idx.tolist()}")
-        if scale is not None:
-            scale = float_rows("set_object scale", scale, len(ids), None)
-            if np.any(scale <= 0):
-                raise ValueError("set_object scale: expected factors > 0")
+        idx, scale = object_choice(object_index, scale, len(ids), len(self.scene.objects))
         self._store(self._pool.call("set_object", self._split(ids, idx, scale)))
 
     def set_object_mass(self, env_ids, mass) -> None:
         ids = world_ids(env_ids, self.num_envs)
-        mass = float_rows("set_object_mass mass", mass, len(ids), None)
-        if np.any(mass <= 0):
-            raise ValueError("set_object_mass: expected masses > 0 kg")
+        mass = object_masses(mass, len(ids))
         self._pool.call("set_object_mass", self._split(ids, mass))
 
     def set_object_friction(self, env_ids, friction) -> None:
         ids = world_ids(env_ids, self.num_envs)
-        friction = float_rows("set_object_friction friction", friction, len(ids), None)
-        if np.any(friction < 0):
-            raise ValueError("set_object_friction: expected coefficients >= 0")
+        friction = object_frictions(friction, len(ids))
         m = max(self.scene.table.friction, ROBOT_FRICTION)
         if self.scene.robot is not None and np.any(2.0 * friction < m) and not self._warned_low_friction:
             self._warned_low_friction = True

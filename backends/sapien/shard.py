@@ -114,10 +114,7 @@ class WorldShard:
 
     def set_object(self, local, object_index, scale) -> Snapshot:
         for k, i in enumerate(local):
-            spec = self.scene.objects[int(object_index[k])]
-            if scale is not None:
-                spec = spec.scaled(float(scale[k]))
-            self.worlds[i].set_object(spec)
+            self.worlds[i].set_object(self.scene.objects[int(object_index[k])].scaled(float(scale[k])))
         return self.snapshot()
 
     def set_object_mass(self, local, mass) -> None:
