@@ -361,3 +361,35 @@ def test_distill_randomize_is_stored_used_and_kept_on_resume(teacher_file, robot
     with pytest.raises(SystemExit, match="unknown field"):
         main(["distill", "--teacher", str(teacher_file), "--randomize", "friction=1,2", "--out", str(tmp_path / "bad")])
     assert not (tmp_path / "bad").exists()
+
+
+def test_distill_init_starts_from_the_given_students_weights(teacher_file, robot, tmp_path):
+    """`bgr distill --init`: the run starts from that student's weights (lr 0: ends with them too), config.json
+    names the file and its hash; a student of another observation is refused before any folder is written."""
+    from bgr.cli import build_parser
+    from bgr.learn.checkpoint import file_sha256
+    from bgr.learn.distill import _init_path
+    from bgr.learn.distill_cli import cmd_distill
+
+    first = distill_student(run_cfg(teacher_file, str(4 * 6)), out=tmp_path / "first") / "policy.pt"
+    frozen = dataclasses.replace(run_cfg(teacher_file, str(2 * 4 * 6)), init=str(first))
+    frozen = dataclasses.replace(frozen, dagger=dataclasses.replace(frozen.dagger, lr=0.0))
+    run = distill_student(frozen, out=tmp_path / "warm")
+    start, end = load_student(first, robot).net.state_dict(), load_student(run / "policy.pt", robot).net.state_dict()
+    assert start.keys() == end.keys() and all(torch.equal(start[k], end[k]) for k in start)
+    scratch = load_student(distill_student(dataclasses.replace(frozen, init=""), out=tmp_path / "cold") / "policy.pt",
+                           robot).net.state_dict()
+    assert not all(torch.equal(start[k], scratch[k]) for k in start)       # without --init: other weights
+    stored = read_config(run)
+    assert stored["init"] == str(first.resolve()) and stored["init_sha256"] == file_sha256(first)
+
+    blind = distill_student(dataclasses.replace(run_cfg(teacher_file, str(4 * 6)), student_obs="q"),
+                            out=tmp_path / "q") / "policy.pt"
+    with pytest.raises(ValueError, match="a student of observation 'q', this run distils 'q_cmd'"):
+        distill_student(dataclasses.replace(run_cfg(teacher_file, "24"), init=str(blind)), out=tmp_path / "bad")
+    assert not (tmp_path / "bad").exists()
+    with pytest.raises(FileNotFoundError, match="--init nowhere.pt: no such file"):
+        distill_student(dataclasses.replace(run_cfg(teacher_file, "24"), init="nowhere.pt"), out=tmp_path / "bad")
+    assert _init_path("student", run_cfg(teacher_file, "24")) == shipped_policy_path("student", robot).resolve()
+    with pytest.raises(SystemExit, match="--init cannot change"):
+        cmd_distill(build_parser().parse_args(["distill", "--resume", str(run), "--init", str(first)]))

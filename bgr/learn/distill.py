@@ -12,12 +12,13 @@ import time
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from bgr.envs.grasp_lift import GraspLiftEnv
 from bgr.learn.checkpoint import CheckpointError, file_sha256
 from bgr.learn.dagger import DAggerConfig, DAggerTrainer
-from bgr.learn.policies import load_teacher
+from bgr.learn.policies import load_student, load_teacher, shipped_policy_path
 from bgr.learn.ppo import synergy_state
 from bgr.learn.run import RunSetup, parse_budget, read_config, run_until_budget, tuples, write_config
 from bgr.objects.library import object_set
@@ -39,6 +40,10 @@ class StudentRunConfig(RunSetup):
     # Domain randomisation of the DAgger rollouts (`--randomize`); runs from before the field existed
     # used the defaults.
     randomization: Randomization = field(default_factory=Randomization)
+    # Warm start (`--init`): the student file whose weights the run starts from, absolute, and its hash;
+    # "" for a student from scratch (as every run before the field existed).
+    init: str = ""
+    init_sha256: str = ""
 
     def __post_init__(self) -> None:
         if self.student_obs not in STUDENT_OBS:
@@ -70,6 +75,27 @@ def build_distiller(cfg: StudentRunConfig) -> DAggerTrainer:
     return DAggerTrainer(env, teacher, cfg.dagger, seed=cfg.seed)
 
 
+def warm_start(trainer: DAggerTrainer, init: str | Path) -> None:
+    """Start the student from the weights of `init`, a student of the same robot, action space and observation."""
+    env = trainer.base_env
+    start = load_student(init, env.robot)
+    where = f"--init {init}"
+    if start.student_obs != env.cfg.student_obs:
+        raise ValueError(f"{where}: a student of observation {start.student_obs!r}, this run distils "
+                         f"{env.cfg.student_obs!r} (pass --student-obs {start.student_obs})")
+    same_basis = (start.synergy is None) == (env.synergy is None) and (
+        env.synergy is None or all(np.array_equal(a, b) for a, b in zip(synergy_state(start.synergy).values(),
+                                                                          synergy_state(env.synergy).values())))
+    if start.beta != env.cfg.beta or not same_basis:
+        raise ValueError(f"{where}: its action space (beta {start.beta:g} and its synergy basis) is not the teacher's "
+                         f"(beta {env.cfg.beta:g}); a student can only start from one of the same action space")
+    try:
+        trainer.student.load_state_dict(start.net.state_dict())
+    except RuntimeError as exc:
+        raise ValueError(f"{where}: its network does not fit this run's student (cells {list(trainer.config.cells)}, "
+                         f"{start.obs_dim}-D observations there): {exc}") from None
+
+
 def student_policy_payload(trainer: DAggerTrainer, cfg: StudentRunConfig) -> dict:
     """What inference needs: student weights and sizes, the teacher's hash, and the run it came from."""
     s = trainer.student
@@ -98,11 +124,16 @@ def distill_student(cfg: StudentRunConfig | None, out: Path | None = None, resum
         if not Path(cfg.teacher).is_file():
             raise FileNotFoundError(f"--teacher {cfg.teacher}: no such file")
         cfg = replace(cfg, teacher=str(Path(cfg.teacher).resolve()), teacher_sha256=file_sha256(cfg.teacher))
+        if cfg.init:
+            init = _init_path(cfg.init, cfg)
+            cfg = replace(cfg, init=str(init), init_sha256=file_sha256(init))
         folder = Path(out) if out is not None else Path("runs") / time.strftime("student-%Y%m%d-%H%M%S")
         if (folder / "checkpoint.pt").exists():
             raise FileExistsError(f"{folder} already holds a run; pass --resume {folder} to continue it")
     parse_budget(cfg.budget)
     trainer = build_distiller(cfg)          # fails here, before any folder is written, on a wrong teacher
+    if resume is None and cfg.init:
+        warm_start(trainer, cfg.init)       # (a resumed run takes its weights from its checkpoint)
     if resume is None:
         folder.mkdir(parents=True, exist_ok=True)
         write_config(folder, {**asdict(cfg), "_host": {"platform": platform.platform(), "torch": torch.__version__}})
@@ -115,6 +146,15 @@ def distill_student(cfg: StudentRunConfig | None, out: Path | None = None, resum
                      suffix=lambda m: (f" | beta {m['beta']:.2f} | train mse {m['train_mse']:.4f}"
                                        f" | held-out mse {m['holdout_mse']:.4f}"))
     return folder
+
+
+def _init_path(init: str, cfg: StudentRunConfig) -> Path:
+    """`--init`'s file: "student" is the robot's shipped student, anything else a RUN/policy.pt of `bgr distill`."""
+    path = shipped_policy_path("student", load_robot(cfg.robot, asset_dir=cfg.asset_dir)) if init == "student" \
+        else Path(init)
+    if not path.is_file():
+        raise FileNotFoundError(f"--init {init}: no such file (expected 'student' or a RUN/policy.pt of `bgr distill`)")
+    return path.resolve()
 
 
 def config_from_args(args) -> StudentRunConfig:
@@ -130,4 +170,5 @@ def config_from_args(args) -> StudentRunConfig:
                             torch_threads=args.torch_threads, budget=args.budget,
                             checkpoint_minutes=args.checkpoint_minutes, dagger=dagger,
                             student_obs=getattr(args, "student_obs", None) or "q_cmd",
-                            randomization=parse_randomization(getattr(args, "randomize", None)))
+                            randomization=parse_randomization(getattr(args, "randomize", None)),
+                            init="" if getattr(args, "init", None) is None else str(args.init))

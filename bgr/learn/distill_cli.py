@@ -13,7 +13,7 @@ def cmd_distill(args: argparse.Namespace) -> int:
         raise SystemExit("bgr distill: error: --teacher PATH (a RUN/policy.pt of `bgr train`) or --resume RUN is required")
     from bgr.cli import run_config_of
 
-    folder = distill_student(run_config_of(args, "distill", config_from_args, frozen=("randomize",)),
+    folder = distill_student(run_config_of(args, "distill", config_from_args, frozen=("randomize", "init")),
                              args.out, args.resume)
     print(f"student run finished: {folder}/policy.pt")
     return 0
@@ -29,6 +29,10 @@ def add_distill_parser(sub, backend_arg, robot_args, check_backend) -> None:
     p.add_argument("--student-obs", choices=("q_cmd", "q_tgt", "q"), default="q_cmd",
                    help="student observation besides H frames of hand q: q - q_cmd (the velocity-field command, "
                         "the paper's), q - q_tgt (the policy's target) or nothing (q); default: %(default)s")
+    p.add_argument("--init", default=None,
+                   help="start the student from this one's weights ('student': the robot's shipped student, or a "
+                        "RUN/policy.pt of `bgr distill`; same action space and observation), e.g. to fine-tune it "
+                        "on another engine with --backend; default: from scratch")
     p.add_argument("--budget", default="1h", help="time ('1h', '45m') or env frames ('2M'); default: %(default)s")
     p.add_argument("--num-envs", type=int, default=64, help="parallel worlds; default: %(default)s")
     p.add_argument("--seed", type=int, default=0)
