@@ -13,6 +13,7 @@ from torchrl.data import Binary, Bounded, Composite, Unbounded
 from torchrl.envs import EnvBase
 from torchrl.modules import set_recurrent_mode
 
+from bgr.backends import available_backends
 from bgr.learn.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from bgr.learn.models import NetworkConfig
 from bgr.learn.ppo import PPOConfig, PPOTrainer
@@ -221,3 +222,37 @@ def test_bgr_train_smoke_run_and_resume(tmp_path):
                     "--threads", "1", "--out", str(tmp_path / "eval")], check=True, capture_output=True, timeout=300)
     res = json.loads((tmp_path / "eval" / "results.json").read_text())
     assert res["episodes"] == 2 and res["checkpoint_sha256"] == hashlib.sha256((run / "policy.pt").read_bytes()).hexdigest()
+
+
+@pytest.mark.parametrize("engine", [b for b in available_backends() if b != "mujoco"])
+def test_training_on_an_engine_without_state_capture_resumes_with_fresh_episodes(engine, tmp_path, capfd):
+    """PyBullet and SAPIEN cannot save their worlds: checkpoints keep everything else (networks, optimiser,
+    counters, data), and `--resume` continues the run with fresh episodes and says so."""
+    import csv
+
+    from bgr.cli import main
+    from bgr.learn.distill import StudentRunConfig, build_distiller
+    from bgr.learn.run import read_config
+    from bgr.learn.train import TeacherRunConfig, build_trainer
+
+    tiny = ["--num-envs", "2", "--steps-per-env", "4", "--threads", "1", "--torch-threads", "1",
+            "--checkpoint-minutes", "0"]
+    teacher, student = tmp_path / "teacher", tmp_path / "student"
+    assert main(["train", "--backend", engine, "--budget", "16", "--out", str(teacher), *tiny]) == 0
+    assert main(["distill", "--backend", engine, "--teacher", str(teacher / "policy.pt"), "--budget", "16",
+                 "--out", str(student), *tiny]) == 0
+    for run, kind, config, build in ((teacher, "teacher-run", TeacherRunConfig, build_trainer),
+                                     (student, "student-run", StudentRunConfig, build_distiller)):
+        state = load_checkpoint(run / "checkpoint.pt", kind=kind)["trainer"]
+        assert state["env"] is None and state["iterations"] == 2
+        trainer = build(config.from_dict(read_config(run)))
+        try:
+            trainer.load_state_dict(state)
+            assert trainer.iterations == 2 and trainer.rollout.carrier is None       # fresh episodes next
+        finally:
+            trainer.base_env.close()
+    capfd.readouterr()
+    assert main(["distill", "--resume", str(student)]) == 0             # budget spent: resumes, checkpoints, ends
+    assert main(["train", "--resume", str(teacher), "--budget", "32"]) == 0
+    assert [int(r["iteration"]) for r in csv.DictReader(open(teacher / "metrics.csv"))] == [1, 2, 3, 4]
+    assert capfd.readouterr().err.count(f"with fresh episodes (the {engine} backend cannot save its worlds") == 2

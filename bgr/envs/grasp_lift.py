@@ -522,6 +522,11 @@ class GraspLiftEnv(EnvBase):
         return self.history.observation()
 
     # ------------------------------------------------------------------ exact resume
+    @property
+    def supports_state(self) -> bool:
+        """Whether `get_state` can capture the worlds (the backend's physics state) for an exact resume."""
+        return self.backend.supports_state
+
     def get_state(self) -> dict:
         """Everything that determines the env's future: backend, controller, arm, history, episode, RNGs,
         and the perturbation's state (latency FIFO, current encoder errors)."""

@@ -212,11 +212,14 @@ class DAggerTrainer:
 
     # ------------------------------------------------------------ state
     def state_dict(self) -> dict:
-        """Everything for an exact resume: student, optimiser, data, RNGs, env, collector and teacher state."""
+        """Everything for an exact resume: student, optimiser, data, RNGs, env, collector and teacher state.
+
+        On an engine without state capture "env" is None and a resumed run starts fresh episodes (as PPO's).
+        """
         return {"student": self.student.state_dict(), "optim": self.optim.state_dict(),
                 "generator": self.generator.get_state(), "torch_rng": torch.get_rng_state(),
                 "train_data": self.train_data.state_dict(), "holdout_data": self.holdout_data.state_dict(),
-                "iterations": self.iterations, "frames": self.frames, "env": self.base_env.get_state(),
+                "iterations": self.iterations, "frames": self.frames, "env": self.base_env.get_state() if self.base_env.supports_state else None,
                 "rollout": self.rollout.state_dict(), "teacher": self.teacher.state_dict(),
                 "config": asdict(self.config)}
 
@@ -228,6 +231,7 @@ class DAggerTrainer:
         self.train_data.load_state_dict(state["train_data"])
         self.holdout_data.load_state_dict(state["holdout_data"])
         self.iterations, self.frames = int(state["iterations"]), int(state["frames"])
-        self.base_env.set_state(state["env"])
-        self.rollout.load_state_dict(state["rollout"])
-        self.teacher.load_state_dict(state["teacher"])
+        if state["env"] is not None:            # else: fresh episodes, the teacher's memory with them
+            self.base_env.set_state(state["env"])
+            self.rollout.load_state_dict(state["rollout"])
+            self.teacher.load_state_dict(state["teacher"])

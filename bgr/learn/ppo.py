@@ -148,11 +148,16 @@ class PPOTrainer:
 
     # ------------------------------------------------------------ state
     def state_dict(self) -> dict:
-        """Everything for an exact resume: networks, optimiser, counters, RNGs, env and collector state."""
+        """Everything for an exact resume: networks, optimiser, counters, RNGs, env and collector state.
+
+        On an engine without state capture (`env.supports_state` False) "env" is None: the episodes in
+        flight are not saved, and a resumed run starts fresh ones (`load_state_dict`).
+        """
         return {"actor": self.actor.state_dict(), "critic": self.critic.state_dict(), "optim": self.optim.state_dict(),
                 "synergy": synergy_state(self.base_env.synergy),
                 "iterations": self.iterations, "frames": self.frames, "torch_rng": torch.get_rng_state(),
-                "env": self.base_env.get_state(), "rollout": self.rollout.state_dict(), "config": asdict(self.config)}
+                "env": self.base_env.get_state() if self.base_env.supports_state else None,
+                "rollout": self.rollout.state_dict(), "config": asdict(self.config)}
 
     def load_state_dict(self, state: dict) -> None:
         self.base_env.synergy = synergy_from_state(state["synergy"])
@@ -161,5 +166,6 @@ class PPOTrainer:
         self.optim.load_state_dict(state["optim"])
         self.iterations, self.frames = int(state["iterations"]), int(state["frames"])
         torch.set_rng_state(state["torch_rng"])
-        self.base_env.set_state(state["env"])
-        self.rollout.load_state_dict(state["rollout"])
+        if state["env"] is not None:            # else: fresh episodes (the engine could not save its worlds)
+            self.base_env.set_state(state["env"])
+            self.rollout.load_state_dict(state["rollout"])

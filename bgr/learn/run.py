@@ -103,8 +103,9 @@ class MetricsLog:
 class Progress:
     """A one-line progress report with an ETA against a frame or time budget."""
 
-    def __init__(self, frames_budget: int | None, seconds_budget: float | None, stream=sys.stderr):
-        self.frames_budget, self.seconds_budget, self.stream = frames_budget, seconds_budget, stream
+    def __init__(self, frames_budget: int | None, seconds_budget: float | None, stream=None):
+        self.frames_budget, self.seconds_budget = frames_budget, seconds_budget
+        self.stream = sys.stderr if stream is None else stream     # the stderr of now (redirections included)
 
     def fraction(self, frames: int, seconds: float) -> float:
         if self.frames_budget:
@@ -184,7 +185,11 @@ def run_until_budget(folder: Path, trainer, *, run_kind: str, policy_kind: str, 
     log = MetricsLog(folder, resume_iteration=trainer.iterations if resume else None)
     clock, progress = Stopwatch(stored_s), Progress(frames_budget, seconds_budget)
     frames0, last_ckpt = trainer.frames, time.perf_counter()
-    progress.print(header + (f", resumed at iteration {trainer.iterations}" if stored_s else ""))
+    resumed = f", resumed at iteration {trainer.iterations}" if stored_s else ""
+    if resumed and not trainer.base_env.supports_state:
+        resumed += (f" with fresh episodes (the {trainer.base_env.backend.name} backend cannot save its worlds: "
+                    "the resume is not bit-exact)")
+    progress.print(header + resumed)
 
     def checkpoint() -> None:
         save_checkpoint(folder / "checkpoint.pt", {"trainer": trainer.state_dict(), "wall_s": clock.total()},
