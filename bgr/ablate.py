@@ -211,8 +211,8 @@ class AblationSettings:
 class Eta:
     """Progress lines with an ETA over the remaining stages (training by budget, cells by episodes)."""
 
-    def __init__(self, stream=sys.stderr):
-        self.stream, self.t0 = stream, time.perf_counter()
+    def __init__(self, stream=None):
+        self.stream, self.t0 = sys.stderr if stream is None else stream, time.perf_counter()
         self.eval_s, self.eval_episodes = 0.0, 0
 
     def s_per_episode(self) -> float:
@@ -380,7 +380,7 @@ def ensure_cell(path: Path, spec: dict, settings: AblationSettings, progress: bo
 
 
 # ------------------------------------------------------------------------------------------------- the run
-def run_ablation(settings: AblationSettings, stream=sys.stderr) -> dict:
+def run_ablation(settings: AblationSettings, stream=None) -> dict:
     """Train what the requested blocks need, evaluate every cell, write table3.md/json; returns the json."""
     import bgr
     from bgr.learn.checkpoint import file_sha256, load_checkpoint
