@@ -83,10 +83,7 @@ def warm_start(trainer: DAggerTrainer, init: str | Path) -> None:
     if start.student_obs != env.cfg.student_obs:
         raise ValueError(f"{where}: a student of observation {start.student_obs!r}, this run distils "
                          f"{env.cfg.student_obs!r} (pass --student-obs {start.student_obs})")
-    same_basis = (start.synergy is None) == (env.synergy is None) and (
-        env.synergy is None or all(np.array_equal(a, b) for a, b in zip(synergy_state(start.synergy).values(),
-                                                                          synergy_state(env.synergy).values())))
-    if start.beta != env.cfg.beta or not same_basis:
+    if start.beta != env.cfg.beta or not _same_basis(start.synergy, env.synergy):
         raise ValueError(f"{where}: its action space (beta {start.beta:g} and its synergy basis) is not the teacher's "
                          f"(beta {env.cfg.beta:g}); a student can only start from one of the same action space")
     try:
@@ -94,6 +91,14 @@ def warm_start(trainer: DAggerTrainer, init: str | Path) -> None:
     except RuntimeError as exc:
         raise ValueError(f"{where}: its network does not fit this run's student (cells {list(trainer.config.cells)}, "
                          f"{start.obs_dim}-D observations there): {exc}") from None
+
+
+def _same_basis(a, b) -> bool:
+    """Whether two synergy priors (SynergyBasis or None) are the same basis."""
+    sa, sb = synergy_state(a), synergy_state(b)
+    if sa is None or sb is None:
+        return sa is sb
+    return all(np.array_equal(sa[k], sb[k]) for k in sa)
 
 
 def student_policy_payload(trainer: DAggerTrainer, cfg: StudentRunConfig) -> dict:
