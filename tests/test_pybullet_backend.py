@@ -343,7 +343,7 @@ def test_input_validation():
         b.reset([2], _none(1), _poses([(0.5, 0.0, 0.1)]))
     with pytest.raises(ValueError, match="unique"):
         b.set_object_mass([0, 0], [0.1, 0.2])
-    with pytest.raises(ValueError, match="masses must be > 0"):
+    with pytest.raises(ValueError, match="expected masses > 0 kg"):
         b.set_object_mass([0], [-1.0])
     with pytest.raises(ValueError, match="q_cmd"):
         b.step(np.zeros((2, 3, 1)), np.zeros((2, 3, 1)))
