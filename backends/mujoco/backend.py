@@ -123,7 +123,8 @@ class MujocoBackend(Backend):
         q = float_rows("reset(q)", q, n, self.nq)
         pose = object_poses("reset(object_pose)", object_pose, n)
         qd = np.zeros((n, self.nq)) if qd is None else float_rows("reset(qd)", qd, n, self.nq)
-        vel = np.zeros((n, 6)) if object_velocity is None else float_rows("reset(object_velocity)", object_velocity, n, 6)
+        vel = (np.zeros((n, 6)) if object_velocity is None
+               else float_rows("reset(object_velocity)", object_velocity, n, 6))
         if not n:
             return
         self._batch.reset(ids, stage=int(mujoco.mjtStage.mjSTAGE_NONE))

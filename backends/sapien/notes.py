@@ -6,8 +6,7 @@ import warnings
 
 from bgr.backends.sapien.friction import ROBOT_FRICTION
 from bgr.backends.sapien.shapes import ELLIPSOID_RINGS, MAX_HULL_VERTICES
-from bgr.objects.mesh import hull_points
-from bgr.objects.mesh import part_spec
+from bgr.objects.mesh import hull_points, part_spec
 from bgr.scene import SceneSpec
 
 

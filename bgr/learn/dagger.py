@@ -219,7 +219,8 @@ class DAggerTrainer:
         return {"student": self.student.state_dict(), "optim": self.optim.state_dict(),
                 "generator": self.generator.get_state(), "torch_rng": torch.get_rng_state(),
                 "train_data": self.train_data.state_dict(), "holdout_data": self.holdout_data.state_dict(),
-                "iterations": self.iterations, "frames": self.frames, "env": self.base_env.get_state() if self.base_env.supports_state else None,
+                "iterations": self.iterations, "frames": self.frames,
+                "env": self.base_env.get_state() if self.base_env.supports_state else None,
                 "rollout": self.rollout.state_dict(), "teacher": self.teacher.state_dict(),
                 "config": asdict(self.config)}
 
