@@ -393,3 +393,52 @@ def test_distill_init_starts_from_the_given_students_weights(teacher_file, robot
     assert _init_path("student", run_cfg(teacher_file, "24")) == shipped_policy_path("student", robot).resolve()
     with pytest.raises(SystemExit, match="--init cannot change"):
         cmd_distill(build_parser().parse_args(["distill", "--resume", str(run), "--init", str(first)]))
+
+
+def test_mixed_engine_stage_collects_each_engine_as_its_own_run_would(teacher_file, robot, tmp_path, capfd):
+    """`--mix-backends pybullet`: the worlds split between the engines, each engine's samples are exactly those
+    of a run on that engine alone (its own worlds, teacher memory and held-out worlds), into one dataset; the
+    run resumes (MuJoCo's worlds exactly, PyBullet's afresh, as it says); a repeated engine is refused."""
+    from bgr.cli import main
+    from bgr.learn.distill import build_distiller
+
+    mixed = dataclasses.replace(run_cfg(teacher_file, "48"), mix_backends=("pybullet",))
+    assert mixed.engines == ("mujoco", "pybullet") and mixed.worlds_per_engine() == [2, 2]
+    alone = [dataclasses.replace(mixed, mix_backends=(), num_envs=2),                    # world seeds 3 and 4
+             dataclasses.replace(mixed, mix_backends=(), num_envs=2, backend="pybullet", seed=4)]
+    rows = []
+    for cfg in (mixed, *alone):
+        trainer = build_distiller(cfg)
+        try:
+            assert [e.backend.name for e in trainer.envs] == list(cfg.engines)
+            trainer.iteration()                            # beta 1: the teacher acts in every world
+            rows.append(trainer.train_data.data() + trainer.holdout_data.data())
+        finally:
+            trainer.close()
+    assert len(rows[0][0]) == 2 * 6                        # one training world per engine, 6 steps
+    for k in range(4):                                     # obs, labels; held-out obs, labels
+        assert torch.equal(rows[0][k], torch.cat([rows[1][k], rows[2][k]]))
+
+    run, tiny = tmp_path / "mixed", ["--num-envs", "4", "--steps-per-env", "6", "--threads", "1", "--torch-threads",
+                                     "1", "--checkpoint-minutes", "0", "--updates", "2", "--batch-size", "8"]
+    assert main(["distill", "--teacher", str(teacher_file), "--mix-backends", "pybullet", "--budget", "24",
+                 "--out", str(run), *tiny]) == 0
+    assert read_config(run)["mix_backends"] == ["pybullet"]
+    state = load_checkpoint(run / "checkpoint.pt", kind="student-run")["trainer"]
+    assert state["env"] is not None and state["mixed"] == [None]          # PyBullet cannot save its worlds
+    assert main(["distill", "--resume", str(run), "--budget", "48"]) == 0
+    err = capfd.readouterr().err
+    assert "mixed mujoco (2 worlds) + pybullet (2 worlds)" in err
+    assert "resumed at iteration 1 with fresh episodes (the pybullet backend cannot save its worlds" in err
+    assert len(read_metrics_rows(run)) == 2
+    with pytest.raises(ValueError, match="repeats an engine"):
+        dataclasses.replace(mixed, mix_backends=("mujoco",))
+    with pytest.raises(ValueError, match="at least 4 worlds"):
+        dataclasses.replace(mixed, num_envs=3)
+
+
+def read_metrics_rows(run) -> list[dict]:
+    import csv
+
+    with open(run / "metrics.csv", newline="") as f:
+        return list(csv.DictReader(f))

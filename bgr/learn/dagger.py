@@ -9,11 +9,17 @@ teacher action) pairs join the aggregated dataset, here a FIFO buffer of the mos
 `updates` Adam steps on minibatches drawn from it minimise the MSE over the full action,
 score included. The worlds of a fixed held-out subset feed a separate buffer that is never
 trained on: its MSE measures how well the student imitates the teacher on unseen visited states.
+
+A mixed-engine stage gives the trainer one env per engine: every iteration collects T steps in
+each (its own teacher memory, held-out worlds and collector) into the same dataset, so the student
+learns the states of a second engine without forgetting the first's.
 """
 
 from __future__ import annotations
 
+import copy
 import time
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -24,7 +30,7 @@ from torchrl.envs import ExplorationType, InitTracker, TransformedEnv
 from bgr.envs.grasp_lift import GraspLiftEnv
 from bgr.learn.models import StudentNet
 from bgr.learn.policies import TeacherPolicy
-from bgr.learn.rollout import Rollout
+from bgr.learn.rollout import Rollout, episode_means
 
 
 @dataclass(frozen=True)
@@ -125,28 +131,76 @@ def action_mse(net: StudentNet, obs: torch.Tensor, target: torch.Tensor, chunk: 
     return (total / len(obs)).float()
 
 
-class DAggerTrainer:
-    """The student, its optimiser and data, the frozen teacher and the collector; `iteration()` runs one round."""
+@dataclass
+class EngineShare:
+    """One engine's worlds in a DAgger run: its env, collector, teacher memory and held-out worlds."""
 
-    def __init__(self, env: GraspLiftEnv, teacher: TeacherPolicy, config: DAggerConfig = DAggerConfig(),
-                 seed: int = 0):
-        self.config, self.base_env, self.teacher = config, env, teacher
-        obs_dim = env.observation_spec["student_observation"].shape[-1]
-        act_dim = env.action_spec.shape[-1]
-        t_obs = env.observation_spec["observation"].shape[-1]
+    env: GraspLiftEnv
+    rollout: Rollout
+    teacher: TeacherPolicy
+    holdout: np.ndarray
+
+    def state_dict(self) -> dict | None:
+        """The worlds, carrier and teacher memory; None on an engine without state capture."""
+        if not self.env.supports_state:
+            return None
+        return {"env": self.env.get_state(), "rollout": self.rollout.state_dict(), "teacher": self.teacher.state_dict()}
+
+    def load_state_dict(self, state: dict | None) -> None:
+        if state is not None:                    # else: fresh episodes, the teacher's memory with them
+            self.env.set_state(state["env"])
+            self.rollout.load_state_dict(state["rollout"])
+            self.teacher.load_state_dict(state["teacher"])
+
+
+def env_dim(envs: Sequence[GraspLiftEnv], key: str) -> int:
+    """Width of `key` (an observation or "action"), the same in every env or refused."""
+    dims = {e.backend.name: (e.action_spec if key == "action" else e.observation_spec[key]).shape[-1] for e in envs}
+    if len(set(dims.values())) > 1:
+        raise ValueError(f"DAggerTrainer: the engines' envs differ in {key!r} width ({dims}); a mixed-engine stage "
+                         "needs the same robot and task on every engine")
+    return next(iter(dims.values()))
+
+
+class DAggerTrainer:
+    """The student, its optimiser and data, the frozen teacher and the collectors; `iteration()` runs one round.
+
+    env: one GraspLiftEnv, or one per engine of a mixed-engine stage (same robot, task and action space;
+    the first is the run's primary engine).
+    """
+
+    def __init__(self, env: GraspLiftEnv | Sequence[GraspLiftEnv], teacher: TeacherPolicy,
+                 config: DAggerConfig = DAggerConfig(), seed: int = 0):
+        envs = [env] if isinstance(env, GraspLiftEnv) else list(env)
+        if not envs:
+            raise ValueError("DAggerTrainer: expected at least one env")
+        self.config, self.base_env, self.teacher = config, envs[0], teacher
+        obs_dim = env_dim(envs, "student_observation")
+        act_dim = env_dim(envs, "action")
+        t_obs = env_dim(envs, "observation")
         if teacher.obs_dim != t_obs or teacher.action_dim != act_dim:
             raise ValueError(f"teacher {teacher.source or ''} takes {teacher.obs_dim}-D observations and gives "
                              f"{teacher.action_dim}-D actions; this env has {t_obs}-D and {act_dim}-D")
-        self.student = StudentNet(obs_dim, act_dim, *env.observation_scale("student_observation"), config.cells)
+        self.student = StudentNet(obs_dim, act_dim, *self.base_env.observation_scale("student_observation"),
+                                  config.cells)
         self.optim = torch.optim.Adam(self.student.parameters(), lr=config.lr)
         self.generator = torch.Generator().manual_seed(int(seed))     # mixing draws and minibatches
-        self.holdout = holdout_worlds(env.num_envs, config.holdout_fraction)
         self.train_data = SampleBuffer(config.buffer_size, obs_dim, act_dim)
         self.holdout_data = SampleBuffer(config.holdout_size, obs_dim, act_dim)
-        self.env = TransformedEnv(env, InitTracker())
-        self.rollout = Rollout(self.env, self._act, config.steps_per_env, exploration=ExplorationType.DETERMINISTIC)
+        self.shares = [self._share(e, teacher if i == 0 else copy.deepcopy(teacher)) for i, e in enumerate(envs)]
+        self.env, self.rollout = self.shares[0].rollout.env, self.shares[0].rollout
         self.iterations = 0
         self.frames = 0
+
+    def _share(self, env: GraspLiftEnv, teacher: TeacherPolicy) -> EngineShare:
+        rollout = Rollout(TransformedEnv(env, InitTracker()), lambda td: self._act(td, teacher),
+                          self.config.steps_per_env, exploration=ExplorationType.DETERMINISTIC)
+        return EngineShare(env, rollout, teacher, holdout_worlds(env.num_envs, self.config.holdout_fraction))
+
+    @property
+    def envs(self) -> list[GraspLiftEnv]:
+        """The env of every engine of the run (one unless mixed)."""
+        return [share.env for share in self.shares]
 
     @property
     def beta(self) -> float:
@@ -154,9 +208,9 @@ class DAggerTrainer:
         return mixing_beta(self.iterations, self.config.beta_iterations)
 
     @torch.no_grad()
-    def _act(self, td: TensorDictBase) -> TensorDictBase:
+    def _act(self, td: TensorDictBase, teacher: TeacherPolicy) -> TensorDictBase:
         """Label the state with the teacher's action; execute it with probability beta, else the student's."""
-        label = self.teacher.act(td)
+        label = teacher.act(td)
         student = self.student(td["student_observation"])
         use_teacher = torch.rand(label.shape[0], generator=self.generator) < self.beta
         td["teacher_action"] = label
@@ -185,14 +239,18 @@ class DAggerTrainer:
         """Collect T steps per world with the mixed policy, aggregate, update; the iteration's metrics."""
         beta = self.beta
         t0 = time.perf_counter()
-        batch = self.rollout.collect()                      # [N, T]
+        batches = []
+        for share in self.shares:
+            batch = share.rollout.collect()                 # [N, T]
+            obs, label = batch["student_observation"], batch["teacher_action"]
+            hold = torch.as_tensor(share.holdout)
+            self.train_data.add(obs[~hold], label[~hold])
+            if hold.any():
+                self.holdout_data.add(obs[hold], label[hold])
+            batches.append(batch.reshape(-1))
+        batch = torch.cat(batches) if len(batches) > 1 else batches[0]
         t1 = time.perf_counter()
-        obs, label = batch["student_observation"], batch["teacher_action"]
-        hold = torch.as_tensor(self.holdout)
-        self.train_data.add(obs[~hold], label[~hold])
-        if hold.any():
-            self.holdout_data.add(obs[hold], label[hold])
-        visited = ((batch["student_action"] - label) ** 2).mean()   # the acting student on the states it met
+        visited = ((batch["student_action"] - batch["teacher_action"]) ** 2).mean()   # the acting student's states
         metrics = self.update()
         per_dim = action_mse(self.student, *self.holdout_data.data())
         t2 = time.perf_counter()
@@ -202,8 +260,14 @@ class DAggerTrainer:
                        visited_mse=float(visited), holdout_mse=float(per_dim.mean()),
                        holdout_score_mse=float(per_dim[-1]), dataset=len(self.train_data),
                        collect_s=t1 - t0, learn_s=t2 - t1, env_steps_per_s=batch.numel() / (t1 - t0),
-                       score_mean=float(batch["next", "grasp_score"].mean()),
-                       **{f"episode_{k}": v for k, v in self.rollout.stats.pop().items()})
+                       score_mean=float(batch["next", "grasp_score"].mean()))
+        episodes = [share.rollout.stats.pop_episodes() for share in self.shares]
+        metrics.update({f"episode_{k}": v for k, v in episode_means(sum(episodes, [])).items()})
+        if len(self.shares) > 1:                            # each engine's own, to watch for forgetting
+            for share, done in zip(self.shares, episodes):
+                engine = share.env.backend.name
+                metrics.update({f"{engine}_episode_{k}": v for k, v in episode_means(done).items()
+                                if k in ("success", "lifted", "episodes")})
         return metrics
 
     def holdout_mse(self, net: StudentNet | None = None) -> float:
@@ -214,14 +278,15 @@ class DAggerTrainer:
     def state_dict(self) -> dict:
         """Everything for an exact resume: student, optimiser, data, RNGs, env, collector and teacher state.
 
-        On an engine without state capture "env" is None and a resumed run starts fresh episodes (as PPO's).
+        On an engine without state capture "env" is None and a resumed run starts fresh episodes (as PPO's);
+        "mixed" holds the same for the other engines of a mixed-engine stage.
         """
+        primary = self.shares[0].state_dict() or {"env": None, "rollout": None, "teacher": None}
         return {"student": self.student.state_dict(), "optim": self.optim.state_dict(),
                 "generator": self.generator.get_state(), "torch_rng": torch.get_rng_state(),
                 "train_data": self.train_data.state_dict(), "holdout_data": self.holdout_data.state_dict(),
                 "iterations": self.iterations, "frames": self.frames,
-                "env": self.base_env.get_state() if self.base_env.supports_state else None,
-                "rollout": self.rollout.state_dict(), "teacher": self.teacher.state_dict(),
+                **primary, "mixed": [share.state_dict() for share in self.shares[1:]],
                 "config": asdict(self.config)}
 
     def load_state_dict(self, state: dict) -> None:
@@ -232,7 +297,14 @@ class DAggerTrainer:
         self.train_data.load_state_dict(state["train_data"])
         self.holdout_data.load_state_dict(state["holdout_data"])
         self.iterations, self.frames = int(state["iterations"]), int(state["frames"])
-        if state["env"] is not None:            # else: fresh episodes, the teacher's memory with them
-            self.base_env.set_state(state["env"])
-            self.rollout.load_state_dict(state["rollout"])
-            self.teacher.load_state_dict(state["teacher"])
+        mixed = state.get("mixed", [])                  # (absent in checkpoints from before mixed stages)
+        if len(mixed) != len(self.shares) - 1:
+            raise ValueError(f"DAggerTrainer.load_state_dict: the state is of {len(mixed) + 1} engine(s), "
+                             f"this trainer has {len(self.shares)}")
+        primary = None if state["env"] is None else {k: state[k] for k in ("env", "rollout", "teacher")}
+        for share, part in zip(self.shares, [primary, *mixed]):
+            share.load_state_dict(part)
+
+    def close(self) -> None:
+        for env in self.envs:
+            env.close()

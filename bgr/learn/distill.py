@@ -44,10 +44,30 @@ class StudentRunConfig(RunSetup):
     # "" for a student from scratch (as every run before the field existed).
     init: str = ""
     init_sha256: str = ""
+    # Mixed-engine stage (`--mix-backends`): engines whose worlds join `backend`'s in every iteration, the
+    # `num_envs` worlds split evenly among them all; () for one engine (as every run before the field existed).
+    mix_backends: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         if self.student_obs not in STUDENT_OBS:
             raise ValueError(f"--student-obs: expected one of {', '.join(STUDENT_OBS)}, got {self.student_obs!r}")
+        engines = self.engines
+        if len(set(engines)) != len(engines):
+            raise ValueError(f"--mix-backends: {', '.join(self.mix_backends)} repeats an engine of the run "
+                             f"(--backend {self.backend}); name each engine once")
+        if self.mix_backends and self.num_envs < 2 * len(engines):
+            raise ValueError(f"--num-envs {self.num_envs}: a run on {len(engines)} engines needs at least "
+                             f"{2 * len(engines)} worlds (two per engine)")
+
+    @property
+    def engines(self) -> tuple[str, ...]:
+        """Every engine of the run, the primary one (`backend`) first."""
+        return (self.backend, *self.mix_backends)
+
+    def worlds_per_engine(self) -> list[int]:
+        """`num_envs` split as evenly as possible over `engines` (the first ones take the remainder)."""
+        k = len(self.engines)
+        return [self.num_envs // k + (i < self.num_envs % k) for i in range(k)]
 
     @classmethod
     def from_dict(cls, d: dict) -> StudentRunConfig:
@@ -55,6 +75,7 @@ class StudentRunConfig(RunSetup):
         fields["dagger"] = DAggerConfig(**tuples(d["dagger"]))
         if "randomization" in d:
             fields["randomization"] = Randomization(**tuples(d["randomization"]))
+        fields["mix_backends"] = tuple(d.get("mix_backends", ()))
         return cls(**fields)
 
 
@@ -69,10 +90,18 @@ def build_distiller(cfg: StudentRunConfig) -> DAggerTrainer:
     teacher = load_teacher(cfg.teacher, robot)
     task = replace(teacher.task_config(GraspLiftConfig(randomization=cfg.randomization)),   # the teacher's action space
                    student_obs=cfg.student_obs)
-    env = GraspLiftEnv(cfg.backend, robot, object_set(cfg.objects), num_envs=cfg.num_envs, arm="training",
-                       seed=cfg.seed, num_threads=cfg.threads, synergy=teacher.synergy, config=task)
-    env.set_seed(cfg.seed)
-    return DAggerTrainer(env, teacher, cfg.dagger, seed=cfg.seed)
+    objects, envs = object_set(cfg.objects), []
+    try:
+        for i, (engine, n) in enumerate(zip(cfg.engines, cfg.worlds_per_engine())):
+            env = GraspLiftEnv(engine, robot, objects, num_envs=n, arm="training", seed=cfg.seed + i,
+                               num_threads=cfg.threads, synergy=teacher.synergy, config=task)
+            env.set_seed(cfg.seed + i)
+            envs.append(env)
+        return DAggerTrainer(envs[0] if len(envs) == 1 else envs, teacher, cfg.dagger, seed=cfg.seed)
+    except BaseException:
+        for env in envs:
+            env.close()
+        raise
 
 
 def warm_start(trainer: DAggerTrainer, init: str | Path) -> None:
@@ -113,16 +142,24 @@ def student_policy_payload(trainer: DAggerTrainer, cfg: StudentRunConfig) -> dic
 
 
 def distill_student(cfg: StudentRunConfig | None, out: Path | None = None, resume: Path | None = None,
-                    log_every: int = 1) -> Path:
-    """Run (or resume) DAgger until the budget is spent; returns the run folder."""
+                    budget: str | None = None, log_every: int = 1) -> Path:
+    """Run (or resume) DAgger until the budget is spent; returns the run folder.
+
+    Resuming rebuilds the run from RUN/config.json; `budget` then replaces the stored budget (to extend a run).
+    """
     if resume is not None:
         folder = Path(resume)
-        cfg = StudentRunConfig.from_dict(read_config(folder))
+        stored = read_config(folder)
+        cfg = StudentRunConfig.from_dict(stored)
         if not Path(cfg.teacher).is_file():
             raise FileNotFoundError(f"--resume {folder}: the run's teacher {cfg.teacher} is gone")
         if file_sha256(cfg.teacher) != cfg.teacher_sha256:
             raise CheckpointError(f"--resume {folder}: the teacher file {cfg.teacher} changed since the run started "
                                   f"(sha256 {cfg.teacher_sha256[:12]} then, {file_sha256(cfg.teacher)[:12]} now)")
+        if budget is not None:
+            parse_budget(budget)
+            cfg = replace(cfg, budget=budget)
+            write_config(folder, {**stored, "budget": budget})
     else:
         if cfg is None or not cfg.teacher:
             raise ValueError("bgr distill: --teacher PATH (a RUN/policy.pt of `bgr train`) or --resume RUN is required")
@@ -145,12 +182,19 @@ def distill_student(cfg: StudentRunConfig | None, out: Path | None = None, resum
     run_until_budget(folder, trainer, run_kind="student-run", policy_kind="student",
                      policy_payload=lambda: student_policy_payload(trainer, cfg), budget=cfg.budget,
                      checkpoint_minutes=cfg.checkpoint_minutes, resume=resume is not None, log_every=log_every,
-                     header=f"student run {folder}: {cfg.backend}, robot {trainer.base_env.robot.name}, "
+                     header=f"student run {folder}: {_engines_text(cfg)}, robot {trainer.base_env.robot.name}, "
                             f"{cfg.num_envs} worlds, teacher {cfg.teacher} ({cfg.teacher_sha256[:12]}), "
                             f"student observation {cfg.student_obs}, budget {cfg.budget}",
                      suffix=lambda m: (f" | beta {m['beta']:.2f} | train mse {m['train_mse']:.4f}"
                                        f" | held-out mse {m['holdout_mse']:.4f}"))
     return folder
+
+
+def _engines_text(cfg: StudentRunConfig) -> str:
+    """The run's engine, or its engines and their worlds in a mixed-engine stage."""
+    if not cfg.mix_backends:
+        return cfg.backend
+    return "mixed " + " + ".join(f"{e} ({n} worlds)" for e, n in zip(cfg.engines, cfg.worlds_per_engine()))
 
 
 def _init_path(init: str, cfg: StudentRunConfig) -> Path:
@@ -172,8 +216,9 @@ def config_from_args(args) -> StudentRunConfig:
     return StudentRunConfig(teacher="" if args.teacher is None else str(args.teacher), backend=args.backend,
                             robot=args.robot, asset_dir=None if args.asset_dir is None else str(args.asset_dir),
                             objects=args.objects, num_envs=args.num_envs, seed=args.seed, threads=args.threads,
-                            torch_threads=args.torch_threads, budget=args.budget,
+                            torch_threads=args.torch_threads, budget=args.budget or StudentRunConfig.budget,
                             checkpoint_minutes=args.checkpoint_minutes, dagger=dagger,
                             student_obs=getattr(args, "student_obs", None) or "q_cmd",
                             randomization=parse_randomization(getattr(args, "randomize", None)),
-                            init="" if getattr(args, "init", None) is None else str(args.init))
+                            init="" if getattr(args, "init", None) is None else str(args.init),
+                            mix_backends=tuple(getattr(args, "mix_backends", None) or ()))

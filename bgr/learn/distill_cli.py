@@ -13,8 +13,8 @@ def cmd_distill(args: argparse.Namespace) -> int:
         raise SystemExit("bgr distill: error: --teacher PATH (a RUN/policy.pt of `bgr train`) or --resume RUN is required")
     from bgr.cli import run_config_of
 
-    folder = distill_student(run_config_of(args, "distill", config_from_args, frozen=("randomize", "init")),
-                             args.out, args.resume)
+    cfg = run_config_of(args, "distill", config_from_args, frozen=("randomize", "init", "mix_backends"))
+    folder = distill_student(cfg, args.out, args.resume, budget=args.budget if args.resume is not None else None)
     print(f"student run finished: {folder}/policy.pt")
     return 0
 
@@ -33,7 +33,12 @@ def add_distill_parser(sub, backend_arg, robot_args, check_backend) -> None:
                    help="start the student from this one's weights ('student': the robot's shipped student, or a "
                         "RUN/policy.pt of `bgr distill`; same action space and observation), e.g. to fine-tune it "
                         "on another engine with --backend; default: from scratch")
-    p.add_argument("--budget", default="1h", help="time ('1h', '45m') or env frames ('2M'); default: %(default)s")
+    p.add_argument("--mix-backends", nargs="+", default=None, metavar="ENGINE",
+                   help="a mixed-engine stage: these engines' worlds join --backend's in every DAgger iteration "
+                        "(--num-envs split evenly), e.g. `--backend mujoco --mix-backends pybullet --init student` "
+                        "to learn a second engine's states without forgetting the first's; default: none")
+    p.add_argument("--budget", default=None,
+                   help="time ('1h', '45m') or env frames ('2M'); default 1h; with --resume: the new total")
     p.add_argument("--num-envs", type=int, default=64, help="parallel worlds; default: %(default)s")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=0, help="physics threads/workers (0: all cores)")
@@ -53,7 +58,8 @@ def add_distill_parser(sub, backend_arg, robot_args, check_backend) -> None:
     p.add_argument("--resume", type=Path, default=None, help="continue the run in this folder exactly")
 
     def run(args: argparse.Namespace) -> int:
-        check_backend(args.backend)
+        for engine in (args.backend, *(args.mix_backends or ())):
+            check_backend(engine)
         return cmd_distill(args)
 
     p.set_defaults(func=run)

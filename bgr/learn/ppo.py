@@ -146,6 +146,14 @@ class PPOTrainer:
                        **{f"episode_{k}": v for k, v in self.rollout.stats.pop().items()})
         return metrics
 
+    @property
+    def envs(self) -> list[GraspLiftEnv]:
+        """The env (one engine: PPO runs on one)."""
+        return [self.base_env]
+
+    def close(self) -> None:
+        self.base_env.close()
+
     # ------------------------------------------------------------ state
     def state_dict(self) -> dict:
         """Everything for an exact resume: networks, optimiser, counters, RNGs, env and collector state.

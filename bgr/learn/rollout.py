@@ -50,15 +50,14 @@ class EpisodeStats:
                                   **{f"reward_{k}": self.terms[i, j] for j, k in enumerate(TERMS)}})
             self.ret[i], self.length[i], self.lifted[i], self.terms[i] = 0.0, 0, False, 0.0
 
+    def pop_episodes(self) -> list[dict]:
+        """The records of the episodes finished since the last pop."""
+        done, self.finished = self.finished, []
+        return done
+
     def pop(self) -> dict[str, float]:
         """Means over the episodes finished since the last pop (empty dict if none)."""
-        done, self.finished = self.finished, []
-        if not done:
-            return {}
-        keys = done[0].keys()
-        out = {k: float(np.mean([d[k] for d in done])) for k in keys}
-        out["episodes"] = len(done)
-        return out
+        return episode_means(self.pop_episodes())
 
     def state_dict(self) -> dict:
         return {"ret": self.ret.copy(), "length": self.length.copy(), "lifted": self.lifted.copy(),
@@ -67,6 +66,15 @@ class EpisodeStats:
     def load_state_dict(self, state: dict) -> None:
         for k in ("ret", "length", "lifted", "terms"):
             setattr(self, k, np.asarray(state[k], dtype=getattr(self, k).dtype).copy())
+
+
+def episode_means(records: list[dict]) -> dict[str, float]:
+    """Means of episode records (EpisodeStats.finished) and their count "episodes"; empty dict if none."""
+    if not records:
+        return {}
+    out = {k: float(np.mean([d[k] for d in records])) for k in records[0]}
+    out["episodes"] = len(records)
+    return out
 
 
 class Rollout:

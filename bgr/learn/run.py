@@ -170,7 +170,8 @@ def run_until_budget(folder: Path, trainer, *, run_kind: str, policy_kind: str, 
     iteration, checkpoint every `checkpoint_minutes` and at the end (RUN/checkpoint.pt for exact resume,
     RUN/policy.pt for inference).
 
-    trainer: has iteration() -> metrics, state_dict(), load_state_dict(), iterations, frames, base_env.
+    trainer: has iteration() -> metrics, state_dict(), load_state_dict(), iterations, frames, base_env (the
+    primary env), envs (every engine's) and close().
     policy_payload: () -> dict written as the `policy_kind` checkpoint. suffix: metrics -> extra progress text.
     """
     from bgr.learn.checkpoint import load_checkpoint, save_checkpoint
@@ -186,9 +187,10 @@ def run_until_budget(folder: Path, trainer, *, run_kind: str, policy_kind: str, 
     clock, progress = Stopwatch(stored_s), Progress(frames_budget, seconds_budget)
     frames0, last_ckpt = trainer.frames, time.perf_counter()
     resumed = f", resumed at iteration {trainer.iterations}" if stored_s else ""
-    if resumed and not trainer.base_env.supports_state:
-        resumed += (f" with fresh episodes (the {trainer.base_env.backend.name} backend cannot save its worlds: "
-                    "the resume is not bit-exact)")
+    unsaved = [env.backend.name for env in trainer.envs if not env.supports_state]
+    if resumed and unsaved:
+        engines = " and ".join(unsaved) + (" backends" if len(unsaved) > 1 else " backend")
+        resumed += f" with fresh episodes (the {engines} cannot save its worlds: the resume is not bit-exact)"
     progress.print(header + resumed)
 
     def checkpoint() -> None:
@@ -212,4 +214,4 @@ def run_until_budget(folder: Path, trainer, *, run_kind: str, policy_kind: str, 
         checkpoint()
     finally:
         log.close()
-        trainer.base_env.close()
+        trainer.close()
