@@ -189,8 +189,9 @@ def run_until_budget(folder: Path, trainer, *, run_kind: str, policy_kind: str, 
     resumed = f", resumed at iteration {trainer.iterations}" if stored_s else ""
     unsaved = [env.backend.name for env in trainer.envs if not env.supports_state]
     if resumed and unsaved:
-        engines = " and ".join(unsaved) + (" backends" if len(unsaved) > 1 else " backend")
-        resumed += f" with fresh episodes (the {engines} cannot save its worlds: the resume is not bit-exact)"
+        which = f"{' and '.join(unsaved)} backends cannot save their" if len(unsaved) > 1 else \
+            f"{unsaved[0]} backend cannot save its"
+        resumed += f" with fresh episodes (the {which} worlds: the resume is not bit-exact)"
     progress.print(header + resumed)
 
     def checkpoint() -> None:
