@@ -138,10 +138,11 @@ def run_config_of(args: argparse.Namespace, command: str, build, frozen: tuple[s
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-    _check_backend(args.backend)
+    for engine in (args.backend, *(args.mix_backends or ())):
+        _check_backend(engine)
     from bgr.learn.train import config_from_args, train_teacher
 
-    cfg = run_config_of(args, "train", config_from_args, frozen=("beta", "randomize"))
+    cfg = run_config_of(args, "train", config_from_args, frozen=("beta", "randomize", "init", "mix_backends"))
     folder = train_teacher(cfg, args.out, args.resume,
                            budget=args.budget if args.resume is not None else None)
     print(f"teacher run finished: {folder}/policy.pt")
@@ -275,6 +276,12 @@ def build_parser() -> argparse.ArgumentParser:
                        help="synergy blending of Eq. 1 in [0, 1] (0: joint space, 1: on the PCA manifold); "
                             "default 0.5; stored in RUN/config.json and the policy, kept on --resume")
     randomize_arg(train, "the teacher's episodes")
+    train.add_argument("--init", type=Path, default=None,
+                       help="start actor and critic from this teacher run folder's checkpoint (same robot, network "
+                            "and beta), e.g. to fine-tune a teacher on another engine; default: from scratch")
+    train.add_argument("--mix-backends", nargs="+", default=None, metavar="ENGINE",
+                       help="a mixed-engine run: these engines' worlds join --backend's in every PPO iteration "
+                            "(--num-envs split evenly); default: none")
     train.add_argument("--checkpoint-minutes", type=float, default=5.0, help="checkpoint period; default: %(default)s")
     train.add_argument("--out", type=Path, default=None, help="run folder (default: runs/teacher-DATE)")
     train.add_argument("--resume", type=Path, default=None, help="continue the run in this folder exactly")

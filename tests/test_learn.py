@@ -256,3 +256,39 @@ def test_training_on_an_engine_without_state_capture_resumes_with_fresh_episodes
     assert main(["train", "--resume", str(teacher), "--budget", "32"]) == 0
     assert [int(r["iteration"]) for r in csv.DictReader(open(teacher / "metrics.csv"))] == [1, 2, 3, 4]
     assert capfd.readouterr().err.count(f"with fresh episodes (the {engine} backend cannot save its worlds") == 2
+
+
+def test_teacher_warm_start_and_mixed_engine_run(tmp_path, capfd):
+    """`bgr train --init RUN --mix-backends pybullet`: actor and critic start from RUN's checkpoint (lr 0: the
+    run ends with exactly them), the worlds of both engines feed each PPO batch, the run resumes (PyBullet's
+    worlds afresh, as it says); a teacher of another beta and a missing run are refused before any folder."""
+    from bgr.cli import main
+    from bgr.learn.checkpoint import file_sha256
+    from bgr.learn.run import read_config
+
+    tiny = ["--steps-per-env", "4", "--threads", "1", "--torch-threads", "1", "--checkpoint-minutes", "0"]
+    first, mixed = tmp_path / "first", tmp_path / "mixed"
+    assert main(["train", "--budget", "8", "--num-envs", "2", "--out", str(first), *tiny]) == 0
+    assert main(["train", "--init", str(first), "--mix-backends", "pybullet", "--num-envs", "4", "--lr", "0",
+                 "--seed", "1", "--budget", "32", "--out", str(mixed), *tiny]) == 0   # seed 1: another init
+    start = load_checkpoint(first / "checkpoint.pt", kind="teacher-run")["trainer"]
+    end = load_checkpoint(mixed / "checkpoint.pt", kind="teacher-run")["trainer"]
+    for net in ("actor", "critic"):
+        assert all(torch.equal(start[net][k], end[net][k]) for k in start[net]), net
+    assert end["frames"] == 2 * 4 * 4 and end["env"] is not None and end["mixed"] == [None]
+    stored = read_config(mixed)
+    assert stored["mix_backends"] == ["pybullet"] and stored["init"] == str(first.resolve())
+    assert stored["init_sha256"] == file_sha256(first / "checkpoint.pt")
+    assert main(["train", "--resume", str(mixed), "--budget", "48"]) == 0
+    err = capfd.readouterr().err
+    assert "mixed mujoco (2 worlds) + pybullet (2 worlds)" in err
+    assert "resumed at iteration 2 with fresh episodes (the pybullet backend cannot save its worlds" in err
+
+    with pytest.raises(ValueError, match="a teacher of beta 0.5 .* this run trains beta 0"):
+        main(["train", "--init", str(first), "--beta", "0", "--budget", "8", "--num-envs", "2",
+              "--out", str(tmp_path / "bad"), *tiny])
+    with pytest.raises(FileNotFoundError, match="no checkpoint.pt there"):
+        main(["train", "--init", str(tmp_path / "nowhere"), "--budget", "8", "--out", str(tmp_path / "bad"), *tiny])
+    assert not (tmp_path / "bad").exists()
+    with pytest.raises(SystemExit, match="--init cannot change"):
+        main(["train", "--resume", str(mixed), "--init", str(first)])

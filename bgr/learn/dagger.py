@@ -25,12 +25,12 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import torch
 from tensordict import TensorDictBase
-from torchrl.envs import ExplorationType, InitTracker, TransformedEnv
+from torchrl.envs import EnvBase, ExplorationType, InitTracker, TransformedEnv
 
 from bgr.envs.grasp_lift import GraspLiftEnv
 from bgr.learn.models import StudentNet
 from bgr.learn.policies import TeacherPolicy
-from bgr.learn.rollout import Rollout, episode_means
+from bgr.learn.rollout import Rollout, env_dim, episode_metrics
 
 
 @dataclass(frozen=True)
@@ -153,15 +153,6 @@ class EngineShare:
             self.teacher.load_state_dict(state["teacher"])
 
 
-def env_dim(envs: Sequence[GraspLiftEnv], key: str) -> int:
-    """Width of `key` (an observation or "action"), the same in every env or refused."""
-    dims = {e.backend.name: (e.action_spec if key == "action" else e.observation_spec[key]).shape[-1] for e in envs}
-    if len(set(dims.values())) > 1:
-        raise ValueError(f"DAggerTrainer: the engines' envs differ in {key!r} width ({dims}); a mixed-engine stage "
-                         "needs the same robot and task on every engine")
-    return next(iter(dims.values()))
-
-
 class DAggerTrainer:
     """The student, its optimiser and data, the frozen teacher and the collectors; `iteration()` runs one round.
 
@@ -171,7 +162,7 @@ class DAggerTrainer:
 
     def __init__(self, env: GraspLiftEnv | Sequence[GraspLiftEnv], teacher: TeacherPolicy,
                  config: DAggerConfig = DAggerConfig(), seed: int = 0):
-        envs = [env] if isinstance(env, GraspLiftEnv) else list(env)
+        envs = [env] if isinstance(env, EnvBase) else list(env)
         if not envs:
             raise ValueError("DAggerTrainer: expected at least one env")
         self.config, self.base_env, self.teacher = config, envs[0], teacher
@@ -261,13 +252,7 @@ class DAggerTrainer:
                        holdout_score_mse=float(per_dim[-1]), dataset=len(self.train_data),
                        collect_s=t1 - t0, learn_s=t2 - t1, env_steps_per_s=batch.numel() / (t1 - t0),
                        score_mean=float(batch["next", "grasp_score"].mean()))
-        episodes = [share.rollout.stats.pop_episodes() for share in self.shares]
-        metrics.update({f"episode_{k}": v for k, v in episode_means(sum(episodes, [])).items()})
-        if len(self.shares) > 1:                            # each engine's own, to watch for forgetting
-            for share, done in zip(self.shares, episodes):
-                engine = share.env.backend.name
-                metrics.update({f"{engine}_episode_{k}": v for k, v in episode_means(done).items()
-                                if k in ("success", "lifted", "episodes")})
+        metrics.update(episode_metrics([share.rollout.stats for share in self.shares], self.envs))
         return metrics
 
     def holdout_mse(self, net: StudentNet | None = None) -> float:

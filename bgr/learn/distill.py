@@ -20,7 +20,7 @@ from bgr.learn.checkpoint import CheckpointError, file_sha256
 from bgr.learn.dagger import DAggerConfig, DAggerTrainer
 from bgr.learn.policies import load_student, load_teacher, shipped_policy_path
 from bgr.learn.ppo import synergy_state
-from bgr.learn.run import RunSetup, parse_budget, read_config, run_until_budget, tuples, write_config
+from bgr.learn.run import RunSetup, build_envs, parse_budget, read_config, run_until_budget, tuples, write_config
 from bgr.objects.library import object_set
 from bgr.robot.loader import load_robot
 from bgr.tasks.grasp_lift import STUDENT_OBS, GraspLiftConfig, Randomization, parse_randomization
@@ -44,30 +44,11 @@ class StudentRunConfig(RunSetup):
     # "" for a student from scratch (as every run before the field existed).
     init: str = ""
     init_sha256: str = ""
-    # Mixed-engine stage (`--mix-backends`): engines whose worlds join `backend`'s in every iteration, the
-    # `num_envs` worlds split evenly among them all; () for one engine (as every run before the field existed).
-    mix_backends: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         if self.student_obs not in STUDENT_OBS:
             raise ValueError(f"--student-obs: expected one of {', '.join(STUDENT_OBS)}, got {self.student_obs!r}")
-        engines = self.engines
-        if len(set(engines)) != len(engines):
-            raise ValueError(f"--mix-backends: {', '.join(self.mix_backends)} repeats an engine of the run "
-                             f"(--backend {self.backend}); name each engine once")
-        if self.mix_backends and self.num_envs < 2 * len(engines):
-            raise ValueError(f"--num-envs {self.num_envs}: a run on {len(engines)} engines needs at least "
-                             f"{2 * len(engines)} worlds (two per engine)")
-
-    @property
-    def engines(self) -> tuple[str, ...]:
-        """Every engine of the run, the primary one (`backend`) first."""
-        return (self.backend, *self.mix_backends)
-
-    def worlds_per_engine(self) -> list[int]:
-        """`num_envs` split as evenly as possible over `engines` (the first ones take the remainder)."""
-        k = len(self.engines)
-        return [self.num_envs // k + (i < self.num_envs % k) for i in range(k)]
 
     @classmethod
     def from_dict(cls, d: dict) -> StudentRunConfig:
@@ -90,13 +71,11 @@ def build_distiller(cfg: StudentRunConfig) -> DAggerTrainer:
     teacher = load_teacher(cfg.teacher, robot)
     task = replace(teacher.task_config(GraspLiftConfig(randomization=cfg.randomization)),   # the teacher's action space
                    student_obs=cfg.student_obs)
-    objects, envs = object_set(cfg.objects), []
+    objects = object_set(cfg.objects)
+    envs = build_envs(cfg, lambda engine, n, seed: GraspLiftEnv(engine, robot, objects, num_envs=n, arm="training",
+                                                                seed=seed, num_threads=cfg.threads,
+                                                                synergy=teacher.synergy, config=task))
     try:
-        for i, (engine, n) in enumerate(zip(cfg.engines, cfg.worlds_per_engine())):
-            env = GraspLiftEnv(engine, robot, objects, num_envs=n, arm="training", seed=cfg.seed + i,
-                               num_threads=cfg.threads, synergy=teacher.synergy, config=task)
-            env.set_seed(cfg.seed + i)
-            envs.append(env)
         return DAggerTrainer(envs[0] if len(envs) == 1 else envs, teacher, cfg.dagger, seed=cfg.seed)
     except BaseException:
         for env in envs:
@@ -182,19 +161,12 @@ def distill_student(cfg: StudentRunConfig | None, out: Path | None = None, resum
     run_until_budget(folder, trainer, run_kind="student-run", policy_kind="student",
                      policy_payload=lambda: student_policy_payload(trainer, cfg), budget=cfg.budget,
                      checkpoint_minutes=cfg.checkpoint_minutes, resume=resume is not None, log_every=log_every,
-                     header=f"student run {folder}: {_engines_text(cfg)}, robot {trainer.base_env.robot.name}, "
+                     header=f"student run {folder}: {cfg.engines_text()}, robot {trainer.base_env.robot.name}, "
                             f"{cfg.num_envs} worlds, teacher {cfg.teacher} ({cfg.teacher_sha256[:12]}), "
                             f"student observation {cfg.student_obs}, budget {cfg.budget}",
                      suffix=lambda m: (f" | beta {m['beta']:.2f} | train mse {m['train_mse']:.4f}"
                                        f" | held-out mse {m['holdout_mse']:.4f}"))
     return folder
-
-
-def _engines_text(cfg: StudentRunConfig) -> str:
-    """The run's engine, or its engines and their worlds in a mixed-engine stage."""
-    if not cfg.mix_backends:
-        return cfg.backend
-    return "mixed " + " + ".join(f"{e} ({n} worlds)" for e, n in zip(cfg.engines, cfg.worlds_per_engine()))
 
 
 def _init_path(init: str, cfg: StudentRunConfig) -> Path:

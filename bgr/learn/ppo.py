@@ -4,17 +4,19 @@ One iteration: collect T steps in every world with the current policy (both core
 compute values of every next observation from the critic's stored hidden states (exact one-step
 bootstraps, also across truncations) and GAE; then `epochs` passes of clipped PPO over minibatches
 of whole env sequences [B, T] with the GRUs in recurrent mode (both cores run the learner).
+A mixed-engine run collects T steps in the worlds of each engine and updates on all of them.
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
 import torch
 from tensordict import TensorDictBase
-from torchrl.envs import Compose, InitTracker, TransformedEnv
+from torchrl.envs import Compose, EnvBase, InitTracker, TransformedEnv
 from torchrl.modules import set_recurrent_mode
 from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value.functional import generalized_advantage_estimate
@@ -22,7 +24,7 @@ from torchrl.objectives.value.functional import generalized_advantage_estimate
 from bgr.control.synergy import SynergyBasis
 from bgr.envs.grasp_lift import GraspLiftEnv
 from bgr.learn.models import NetworkConfig, initial_action_mean, make_teacher
-from bgr.learn.rollout import Rollout
+from bgr.learn.rollout import Rollout, env_dim, episode_metrics
 
 
 @dataclass(frozen=True)
@@ -66,20 +68,24 @@ def teacher_env(env: GraspLiftEnv, grus) -> TransformedEnv:
 class PPOTrainer:
     """The teacher's actor, critic, optimiser and collector; `iteration()` runs one collect + update."""
 
-    def __init__(self, env: GraspLiftEnv, config: PPOConfig = PPOConfig()):
+    def __init__(self, env: GraspLiftEnv | Sequence[GraspLiftEnv], config: PPOConfig = PPOConfig()):
+        envs = [env] if isinstance(env, EnvBase) else list(env)
+        if not envs:
+            raise ValueError("PPOTrainer: expected at least one env")
+        env = envs[0]
         self.config = config
         self.base_env = env
-        obs_dim = env.observation_spec["observation"].shape[-1]
-        critic_dim = env.observation_spec["critic_observation"].shape[-1]
-        act_dim = env.action_spec.shape[-1]
+        obs_dim, critic_dim = env_dim(envs, "observation"), env_dim(envs, "critic_observation")
+        act_dim = env_dim(envs, "action")
         hand = env.robot.hand if config.network.init_targets == "closure" else None
         init_loc = initial_action_mean(config.network, act_dim - 1, *(() if hand is None else
                                        (hand.group.lower, hand.group.upper, hand.close)))
         self.actor, self.critic, grus = make_teacher(obs_dim, critic_dim, act_dim, env.observation_scale("observation"),
                                                      env.observation_scale("critic_observation"), config.network,
                                                      init_loc)
-        self.env = teacher_env(env, grus)
-        self.rollout = Rollout(self.env, self._act, config.steps_per_env)
+        self.rollouts = [Rollout(teacher_env(e, grus), self._act, config.steps_per_env) for e in envs]
+        self.env, self.rollout = self.rollouts[0].env, self.rollouts[0]
+        self._mixed_envs = envs[1:]
         self.loss = ClipPPOLoss(self.actor, self.critic, clip_epsilon=config.clip_epsilon,
                                 entropy_coeff=config.entropy_coeff, critic_coeff=config.critic_coeff,
                                 loss_critic_type="l2", normalize_advantage=True)
@@ -133,7 +139,8 @@ class PPOTrainer:
     def iteration(self) -> dict[str, float]:
         """Collect one batch, update, and return the iteration's metrics (timings in seconds)."""
         t0 = time.perf_counter()
-        batch = self.rollout.collect()
+        batches = [rollout.collect() for rollout in self.rollouts]      # [N_i, T] each
+        batch = torch.cat(batches) if len(batches) > 1 else batches[0]  # worlds of every engine: [N, T]
         t1 = time.perf_counter()
         self.advantages(batch)
         metrics = self.update(batch)
@@ -143,16 +150,17 @@ class PPOTrainer:
         metrics.update(collect_s=t1 - t0, learn_s=t2 - t1, env_steps_per_s=batch.numel() / (t1 - t0),
                        std=float(self.actor.module[0][1].module.log_std.detach().exp().mean()),
                        score_mean=float(batch["next", "grasp_score"].mean()),
-                       **{f"episode_{k}": v for k, v in self.rollout.stats.pop().items()})
+                       **episode_metrics([r.stats for r in self.rollouts], self.envs))
         return metrics
 
     @property
     def envs(self) -> list[GraspLiftEnv]:
-        """The env (one engine: PPO runs on one)."""
-        return [self.base_env]
+        """The env of every engine of the run (one unless mixed), the primary one first."""
+        return [self.base_env, *self._mixed_envs]
 
     def close(self) -> None:
-        self.base_env.close()
+        for env in self.envs:
+            env.close()
 
     # ------------------------------------------------------------ state
     def state_dict(self) -> dict:
@@ -165,10 +173,17 @@ class PPOTrainer:
                 "synergy": synergy_state(self.base_env.synergy),
                 "iterations": self.iterations, "frames": self.frames, "torch_rng": torch.get_rng_state(),
                 "env": self.base_env.get_state() if self.base_env.supports_state else None,
-                "rollout": self.rollout.state_dict(), "config": asdict(self.config)}
+                "rollout": self.rollout.state_dict(), "config": asdict(self.config),
+                "mixed": [{"env": e.get_state(), "rollout": r.state_dict()} if e.supports_state else None
+                          for e, r in zip(self._mixed_envs, self.rollouts[1:])]}
 
     def load_state_dict(self, state: dict) -> None:
-        self.base_env.synergy = synergy_from_state(state["synergy"])
+        mixed = state.get("mixed", [])                  # (absent in checkpoints from before mixed runs)
+        if len(mixed) != len(self._mixed_envs):
+            raise ValueError(f"PPOTrainer.load_state_dict: the state is of {len(mixed) + 1} engine(s), "
+                             f"this trainer has {len(self.envs)}")
+        for env in self.envs:
+            env.synergy = synergy_from_state(state["synergy"])
         self.actor.load_state_dict(state["actor"])
         self.critic.load_state_dict(state["critic"])
         self.optim.load_state_dict(state["optim"])
@@ -177,3 +192,7 @@ class PPOTrainer:
         if state["env"] is not None:            # else: fresh episodes (the engine could not save its worlds)
             self.base_env.set_state(state["env"])
             self.rollout.load_state_dict(state["rollout"])
+        for env, rollout, part in zip(self._mixed_envs, self.rollouts[1:], mixed):
+            if part is not None:
+                env.set_state(part["env"])
+                rollout.load_state_dict(part["rollout"])

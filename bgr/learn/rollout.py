@@ -7,6 +7,7 @@ exact resume. It also gathers per-episode statistics as episodes end.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -74,6 +75,28 @@ def episode_means(records: list[dict]) -> dict[str, float]:
         return {}
     out = {k: float(np.mean([d[k] for d in records])) for k in records[0]}
     out["episodes"] = len(records)
+    return out
+
+
+def env_dim(envs: Sequence[EnvBase], key: str) -> int:
+    """Width of `key` (an observation or "action"), the same in the env of every engine or refused."""
+    dims = [(e.action_spec if key == "action" else e.observation_spec[key]).shape[-1] for e in envs]
+    if len(set(dims)) > 1:
+        raise ValueError(f"the engines' envs differ in {key!r} width ({dims}); a mixed-engine run needs the same "
+                         "robot and task on every engine")
+    return dims[0]
+
+
+def episode_metrics(stats: Sequence[EpisodeStats], envs: Sequence[EnvBase]) -> dict[str, float]:
+    """"episode_*" means over the episodes every collector finished since its last pop; with several
+    collectors (one per engine of a mixed-engine run) also each engine's success and lift rate
+    ("pybullet_episode_success")."""
+    done = [s.pop_episodes() for s in stats]
+    out = {f"episode_{k}": v for k, v in episode_means(sum(done, [])).items()}
+    if len(stats) > 1:
+        for env, records in zip(envs, done):
+            out.update({f"{env.backend.name}_episode_{k}": v for k, v in episode_means(records).items()
+                        if k in ("success", "lifted", "episodes")})
     return out
 
 

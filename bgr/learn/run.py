@@ -36,6 +36,52 @@ class RunSetup:
     torch_threads: int = 0             # learner threads (0: torch's default)
     budget: str = "2h"
     checkpoint_minutes: float = 5.0
+    # Mixed-engine run (`--mix-backends`): engines whose worlds join `backend`'s in every iteration, the
+    # `num_envs` worlds split evenly among them all; () for one engine (as every run before the field existed).
+    mix_backends: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        engines = self.engines
+        if len(set(engines)) != len(engines):
+            raise ValueError(f"--mix-backends: {', '.join(self.mix_backends)} repeats an engine of the run "
+                             f"(--backend {self.backend}); name each engine once")
+        if self.mix_backends and self.num_envs < 2 * len(engines):
+            raise ValueError(f"--num-envs {self.num_envs}: a run on {len(engines)} engines needs at least "
+                             f"{2 * len(engines)} worlds (two per engine)")
+
+    @property
+    def engines(self) -> tuple[str, ...]:
+        """Every engine of the run, the primary one (`backend`) first."""
+        return (self.backend, *self.mix_backends)
+
+    def worlds_per_engine(self) -> list[int]:
+        """`num_envs` split as evenly as possible over `engines` (the first ones take the remainder)."""
+        k = len(self.engines)
+        return [self.num_envs // k + (i < self.num_envs % k) for i in range(k)]
+
+    def engines_text(self) -> str:
+        """The run's engine, or its engines and their worlds in a mixed-engine run."""
+        if not self.mix_backends:
+            return self.backend
+        return "mixed " + " + ".join(f"{e} ({n} worlds)" for e, n in zip(self.engines, self.worlds_per_engine()))
+
+
+def build_envs(cfg: RunSetup, make) -> list:
+    """One env per engine of `cfg`: make(engine, num_envs, seed) with world seeds seed, seed + 1, ...
+
+    The envs already built are closed if a later one fails.
+    """
+    envs = []
+    try:
+        for i, (engine, n) in enumerate(zip(cfg.engines, cfg.worlds_per_engine())):
+            env = make(engine, n, cfg.seed + i)
+            env.set_seed(cfg.seed + i)
+            envs.append(env)
+    except BaseException:
+        for env in envs:
+            env.close()
+        raise
+    return envs
 
 
 def tuples(d: dict) -> dict:

@@ -12,8 +12,9 @@ import torch
 
 from bgr.envs.grasp_lift import GraspLiftEnv
 from bgr.learn.models import NetworkConfig
-from bgr.learn.ppo import PPOConfig, PPOTrainer, synergy_state
-from bgr.learn.run import RunSetup, parse_budget, read_config, run_until_budget, tuples, write_config
+from bgr.learn.checkpoint import file_sha256, load_checkpoint
+from bgr.learn.ppo import PPOConfig, PPOTrainer, synergy_from_state, synergy_state
+from bgr.learn.run import RunSetup, build_envs, parse_budget, read_config, run_until_budget, tuples, write_config
 from bgr.objects.library import object_set
 from bgr.robot.loader import load_robot
 from bgr.tasks.grasp_lift import GraspLiftConfig, Randomization, parse_randomization
@@ -25,6 +26,10 @@ class TeacherRunConfig(RunSetup):
 
     ppo: PPOConfig = field(default_factory=PPOConfig)
     task: GraspLiftConfig = field(default_factory=GraspLiftConfig)
+    # Warm start (`--init RUN`): the teacher run folder whose checkpointed actor and critic the run starts
+    # from, absolute, and its checkpoint's hash; "" from scratch (as every run before the field existed).
+    init: str = ""
+    init_sha256: str = ""
 
     @classmethod
     def from_dict(cls, d: dict) -> "TeacherRunConfig":
@@ -33,6 +38,7 @@ class TeacherRunConfig(RunSetup):
         task = tuples(d["task"])
         task["randomization"] = Randomization(**tuples(task["randomization"]))
         fields = {k: v for k, v in d.items() if not k.startswith("_")}   # "_host": provenance only
+        fields["mix_backends"] = tuple(d.get("mix_backends", ()))
         return cls(**{**fields, "ppo": PPOConfig(**ppo), "task": GraspLiftConfig(**task)})
 
 
@@ -42,10 +48,27 @@ def build_trainer(cfg: TeacherRunConfig) -> PPOTrainer:
     if cfg.torch_threads:
         torch.set_num_threads(cfg.torch_threads)
     robot = load_robot(cfg.robot, asset_dir=cfg.asset_dir)
-    env = GraspLiftEnv(cfg.backend, robot, object_set(cfg.objects), num_envs=cfg.num_envs, config=cfg.task,
-                       arm="training", seed=cfg.seed, num_threads=cfg.threads)
-    env.set_seed(cfg.seed)
-    return PPOTrainer(env, cfg.ppo)
+    objects = object_set(cfg.objects)
+    envs = build_envs(cfg, lambda engine, n, seed: GraspLiftEnv(engine, robot, objects, num_envs=n, config=cfg.task,
+                                                                arm="training", seed=seed, num_threads=cfg.threads))
+    return PPOTrainer(envs[0] if len(envs) == 1 else envs, cfg.ppo)
+
+
+def warm_start(trainer: PPOTrainer, cfg: TeacherRunConfig) -> None:
+    """Start actor and critic (and the synergy basis) from the checkpoint of the teacher run `cfg.init`.
+
+    The run must be of the same robot, network and beta: refused otherwise (the optimiser starts afresh).
+    """
+    where = f"--init {cfg.init}"
+    theirs = TeacherRunConfig.from_dict(read_config(Path(cfg.init)))
+    if theirs.task.beta != cfg.task.beta or theirs.ppo.network != cfg.ppo.network:
+        raise ValueError(f"{where}: a teacher of beta {theirs.task.beta:g} and network {asdict(theirs.ppo.network)}; "
+                         f"this run trains beta {cfg.task.beta:g} and {asdict(cfg.ppo.network)}")
+    state = load_checkpoint(Path(cfg.init) / "checkpoint.pt", kind="teacher-run", robot=trainer.base_env.robot)
+    trainer.actor.load_state_dict(state["trainer"]["actor"])
+    trainer.critic.load_state_dict(state["trainer"]["critic"])
+    for env in trainer.envs:
+        env.synergy = synergy_from_state(state["trainer"]["synergy"])
 
 
 def teacher_policy_payload(trainer: PPOTrainer, cfg: TeacherRunConfig) -> dict:
@@ -77,14 +100,26 @@ def train_teacher(cfg: TeacherRunConfig | None, out: Path | None = None, resume:
         folder = Path(out) if out is not None else Path("runs") / time.strftime("teacher-%Y%m%d-%H%M%S")
         if (folder / "checkpoint.pt").exists():
             raise FileExistsError(f"{folder} already holds a run; pass --resume {folder} to continue it")
+        if cfg.init:
+            init = Path(cfg.init).resolve()
+            if not (init / "checkpoint.pt").is_file():
+                raise FileNotFoundError(f"--init {cfg.init}: no checkpoint.pt there (expected a `bgr train` run folder)")
+            cfg = dataclasses.replace(cfg, init=str(init), init_sha256=file_sha256(init / "checkpoint.pt"))
+    trainer = build_trainer(cfg)
+    if resume is None:
+        try:
+            if cfg.init:
+                warm_start(trainer, cfg)    # (a resumed run takes its weights from its own checkpoint)
+        except BaseException:
+            trainer.close()
+            raise
         folder.mkdir(parents=True, exist_ok=True)
         write_config(folder, _jsonable({**asdict(cfg), "_host": {"platform": platform.platform(),
                                                                   "torch": torch.__version__}}))
-    trainer = build_trainer(cfg)
     run_until_budget(folder, trainer, run_kind="teacher-run", policy_kind="teacher",
                      policy_payload=lambda: teacher_policy_payload(trainer, cfg), budget=cfg.budget,
                      checkpoint_minutes=cfg.checkpoint_minutes, resume=resume is not None, log_every=log_every,
-                     header=f"teacher run {folder}: {cfg.backend}, robot {trainer.base_env.robot.name}, "
+                     header=f"teacher run {folder}: {cfg.engines_text()}, robot {trainer.base_env.robot.name}, "
                             f"{cfg.num_envs} worlds, budget {cfg.budget}")
     return folder
 
@@ -121,4 +156,6 @@ def config_from_args(args) -> TeacherRunConfig:
                             asset_dir=None if args.asset_dir is None else str(args.asset_dir), objects=args.objects,
                             num_envs=args.num_envs, seed=args.seed, threads=args.threads,
                             torch_threads=args.torch_threads, budget=args.budget or TeacherRunConfig.budget,
-                            checkpoint_minutes=args.checkpoint_minutes, ppo=ppo, task=task)
+                            checkpoint_minutes=args.checkpoint_minutes, ppo=ppo, task=task,
+                            mix_backends=tuple(getattr(args, "mix_backends", None) or ()),
+                            init="" if getattr(args, "init", None) is None else str(args.init))
