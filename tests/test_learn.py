@@ -287,7 +287,7 @@ def test_teacher_warm_start_and_mixed_engine_run(tmp_path, capfd):
     with pytest.raises(ValueError, match="a teacher of beta 0.5 .* this run trains beta 0"):
         main(["train", "--init", str(first), "--beta", "0", "--budget", "8", "--num-envs", "2",
               "--out", str(tmp_path / "bad"), *tiny])
-    with pytest.raises(FileNotFoundError, match="no checkpoint.pt there"):
+    with pytest.raises(FileNotFoundError, match="no checkpoint.pt or config.json there"):
         main(["train", "--init", str(tmp_path / "nowhere"), "--budget", "8", "--out", str(tmp_path / "bad"), *tiny])
     assert not (tmp_path / "bad").exists()
     with pytest.raises(SystemExit, match="--init cannot change"):

@@ -102,8 +102,10 @@ def train_teacher(cfg: TeacherRunConfig | None, out: Path | None = None, resume:
             raise FileExistsError(f"{folder} already holds a run; pass --resume {folder} to continue it")
         if cfg.init:
             init = Path(cfg.init).resolve()
-            if not (init / "checkpoint.pt").is_file():
-                raise FileNotFoundError(f"--init {cfg.init}: no checkpoint.pt there (expected a `bgr train` run folder)")
+            missing = [name for name in ("checkpoint.pt", "config.json") if not (init / name).is_file()]
+            if missing:
+                raise FileNotFoundError(f"--init {cfg.init}: no {' or '.join(missing)} there (expected a `bgr train` "
+                                        "run folder)")
             cfg = dataclasses.replace(cfg, init=str(init), init_sha256=file_sha256(init / "checkpoint.pt"))
     trainer = build_trainer(cfg)
     if resume is None:
