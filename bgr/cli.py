@@ -276,7 +276,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="synergy blending of Eq. 1 in [0, 1] (0: joint space, 1: on the PCA manifold); "
                             "default 0.5; stored in RUN/config.json and the policy, kept on --resume")
     randomize_arg(train, "the teacher's episodes")
-    train.add_argument("--init", type=Path, default=None,
+    train.add_argument("--init", type=Path, default=None, metavar="RUN",
                        help="start actor and critic from this teacher run folder's checkpoint (same robot, network "
                             "and beta), e.g. to fine-tune a teacher on another engine; default: from scratch")
     train.add_argument("--mix-backends", nargs="+", default=None, metavar="ENGINE",
