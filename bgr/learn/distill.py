@@ -20,7 +20,8 @@ from bgr.learn.checkpoint import CheckpointError, file_sha256
 from bgr.learn.dagger import DAggerConfig, DAggerTrainer
 from bgr.learn.policies import load_student, load_teacher, shipped_policy_path
 from bgr.learn.ppo import synergy_state
-from bgr.learn.run import RunSetup, build_envs, parse_budget, read_config, run_until_budget, tuples, write_config
+from bgr.learn.run import (RunSetup, build_envs, extend_budget, parse_budget, read_config, run_until_budget, tuples,
+                           write_config)
 from bgr.objects.library import object_set
 from bgr.robot.loader import load_robot
 from bgr.tasks.grasp_lift import STUDENT_OBS, GraspLiftConfig, Randomization, parse_randomization
@@ -56,7 +57,6 @@ class StudentRunConfig(RunSetup):
         fields["dagger"] = DAggerConfig(**tuples(d["dagger"]))
         if "randomization" in d:
             fields["randomization"] = Randomization(**tuples(d["randomization"]))
-        fields["mix_backends"] = tuple(d.get("mix_backends", ()))
         return cls(**fields)
 
 
@@ -128,17 +128,15 @@ def distill_student(cfg: StudentRunConfig | None, out: Path | None = None, resum
     """
     if resume is not None:
         folder = Path(resume)
-        stored = read_config(folder)
-        cfg = StudentRunConfig.from_dict(stored)
+        cfg = StudentRunConfig.from_dict(read_config(folder))
         if not Path(cfg.teacher).is_file():
             raise FileNotFoundError(f"--resume {folder}: the run's teacher {cfg.teacher} is gone")
         if file_sha256(cfg.teacher) != cfg.teacher_sha256:
             raise CheckpointError(f"--resume {folder}: the teacher file {cfg.teacher} changed since the run started "
                                   f"(sha256 {cfg.teacher_sha256[:12]} then, {file_sha256(cfg.teacher)[:12]} now)")
         if budget is not None:
-            parse_budget(budget)
+            extend_budget(folder, budget)
             cfg = replace(cfg, budget=budget)
-            write_config(folder, {**stored, "budget": budget})
     else:
         if cfg is None or not cfg.teacher:
             raise ValueError("bgr distill: --teacher PATH (a RUN/policy.pt of `bgr train`) or --resume RUN is required")

@@ -175,7 +175,7 @@ class PPOTrainer:
                 "env": self.base_env.get_state() if self.base_env.supports_state else None,
                 "rollout": self.rollout.state_dict(), "config": asdict(self.config),
                 "mixed": [{"env": e.get_state(), "rollout": r.state_dict()} if e.supports_state else None
-                          for e, r in zip(self._mixed_envs, self.rollouts[1:])]}
+                          for e, r in zip(self.envs[1:], self.rollouts[1:])]}
 
     def load_state_dict(self, state: dict) -> None:
         mixed = state.get("mixed", [])                  # (absent in checkpoints from before mixed runs)
@@ -189,10 +189,8 @@ class PPOTrainer:
         self.optim.load_state_dict(state["optim"])
         self.iterations, self.frames = int(state["iterations"]), int(state["frames"])
         torch.set_rng_state(state["torch_rng"])
-        if state["env"] is not None:            # else: fresh episodes (the engine could not save its worlds)
-            self.base_env.set_state(state["env"])
-            self.rollout.load_state_dict(state["rollout"])
-        for env, rollout, part in zip(self._mixed_envs, self.rollouts[1:], mixed):
-            if part is not None:
+        primary = None if state["env"] is None else state
+        for env, rollout, part in zip(self.envs, self.rollouts, [primary, *mixed]):
+            if part is not None:                # else: fresh episodes (the engine could not save its worlds)
                 env.set_state(part["env"])
                 rollout.load_state_dict(part["rollout"])

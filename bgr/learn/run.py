@@ -41,6 +41,7 @@ class RunSetup:
     mix_backends: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "mix_backends", tuple(self.mix_backends))    # config.json holds a list
         engines = self.engines
         if len(set(engines)) != len(engines):
             raise ValueError(f"--mix-backends: {', '.join(self.mix_backends)} repeats an engine of the run "
@@ -188,6 +189,12 @@ def _hms(seconds: float) -> str:
 
 def write_config(folder: Path, config: dict) -> Path:
     return atomic_write_json(folder / "config.json", config)
+
+
+def extend_budget(folder: Path, budget: str) -> None:
+    """Make `budget` the new total of the run in `folder` (`--resume --budget`; config.json rewritten)."""
+    parse_budget(budget)
+    write_config(folder, {**read_config(folder), "budget": budget})
 
 
 def read_config(folder: Path) -> dict:

@@ -14,7 +14,7 @@ from bgr.envs.grasp_lift import GraspLiftEnv
 from bgr.learn.models import NetworkConfig
 from bgr.learn.checkpoint import file_sha256, load_checkpoint
 from bgr.learn.ppo import PPOConfig, PPOTrainer, synergy_from_state, synergy_state
-from bgr.learn.run import RunSetup, build_envs, parse_budget, read_config, run_until_budget, tuples, write_config
+from bgr.learn.run import RunSetup, build_envs, extend_budget, read_config, run_until_budget, tuples, write_config
 from bgr.objects.library import object_set
 from bgr.robot.loader import load_robot
 from bgr.tasks.grasp_lift import GraspLiftConfig, Randomization, parse_randomization
@@ -38,7 +38,6 @@ class TeacherRunConfig(RunSetup):
         task = tuples(d["task"])
         task["randomization"] = Randomization(**tuples(task["randomization"]))
         fields = {k: v for k, v in d.items() if not k.startswith("_")}   # "_host": provenance only
-        fields["mix_backends"] = tuple(d.get("mix_backends", ()))
         return cls(**{**fields, "ppo": PPOConfig(**ppo), "task": GraspLiftConfig(**task)})
 
 
@@ -90,12 +89,9 @@ def train_teacher(cfg: TeacherRunConfig | None, out: Path | None = None, resume:
     """
     if resume is not None:
         folder = Path(resume)
-        stored = read_config(folder)
-        cfg = TeacherRunConfig.from_dict(stored)
         if budget is not None:
-            parse_budget(budget)
-            cfg = dataclasses.replace(cfg, budget=budget)
-            write_config(folder, {**stored, "budget": budget})
+            extend_budget(folder, budget)
+        cfg = TeacherRunConfig.from_dict(read_config(folder))
     else:
         folder = Path(out) if out is not None else Path("runs") / time.strftime("teacher-%Y%m%d-%H%M%S")
         if (folder / "checkpoint.pt").exists():
