@@ -295,15 +295,16 @@ def test_distill_resume_after_a_kill_gives_the_same_next_update(teacher_file, ro
 # ----------------------------------------------------------------------------- student observation modes
 
 
-def test_shipped_student_runs_in_q_cmd_mode_with_its_beta(robot):
-    """The shipped student predates the field: its payload has no "student_obs", so it is the q - q_cmd student."""
-    path = shipped_policy_path("student", robot)
-    payload = load_checkpoint(path, kind="student", robot=robot)
-    assert "student_obs" not in payload
-    student = resolve_policy("student", robot)
-    cfg = student.task_config(dataclasses.replace(GraspLiftConfig(), beta=0.0, student_obs="q"))
-    assert cfg.student_obs == "q_cmd" and cfg.beta == float(payload["beta"])
-    assert cfg.episode_s == GraspLiftConfig().episode_s          # the rest of the task is the caller's
+def test_student_without_observation_field_runs_in_q_cmd_mode_with_its_beta(robot, tmp_path):
+    """Students that predate the "student_obs" field are q - q_cmd students; the shipped one records it."""
+    payload = load_checkpoint(shipped_policy_path("student", robot), kind="student", robot=robot)
+    assert payload["student_obs"] == "q_cmd"
+    legacy = {k: v for k, v in payload.items() if k != "student_obs"}
+    save_checkpoint(tmp_path / "legacy.pt", legacy, kind="student", robot=robot)
+    for student in (resolve_policy("student", robot), resolve_policy(str(tmp_path / "legacy.pt"), robot)):
+        cfg = student.task_config(dataclasses.replace(GraspLiftConfig(), beta=0.0, student_obs="q"))
+        assert cfg.student_obs == "q_cmd" and cfg.beta == float(payload["beta"])
+        assert cfg.episode_s == GraspLiftConfig().episode_s          # the rest of the task is the caller's
     teacher = resolve_policy("teacher", robot)
     tcfg = teacher.task_config(dataclasses.replace(GraspLiftConfig(), beta=0.0, student_obs="q_tgt"))
     assert tcfg.beta == teacher.beta and tcfg.student_obs == "q_tgt"   # the teacher has no student observation
