@@ -12,11 +12,13 @@ def _backend_arg(parser: argparse.ArgumentParser, default: str = "mujoco") -> No
                         help="physics engine (see `bgr backends`); default: %(default)s")
 
 
-def _check_backend(name: str) -> None:
+def _check_backend(*names: str) -> None:
+    """Exit with the install hint of the first engine in `names` that is not installed."""
     from bgr.backends import BackendUnavailable, backend_class
 
     try:
-        backend_class(name)
+        for name in names:
+            backend_class(name)
     except BackendUnavailable as err:
         raise SystemExit(f"bgr: error: {err}") from None
 
@@ -100,8 +102,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    for name in (args.backends.split(",") if args.backends else []):
-        _check_backend(name)
+    _check_backend(*(args.backends.split(",") if args.backends else ()))
     from bgr.compare import run_compare_cli
 
     return run_compare_cli(args)
@@ -138,8 +139,7 @@ def run_config_of(args: argparse.Namespace, command: str, build, frozen: tuple[s
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-    for engine in (args.backend, *(args.mix_backends or ())):
-        _check_backend(engine)
+    _check_backend(args.backend, *(args.mix_backends or ()))
     from bgr.learn.train import config_from_args, train_teacher
 
     cfg = run_config_of(args, "train", config_from_args, frozen=("beta", "randomize", "init", "mix_backends"))

@@ -22,6 +22,16 @@ def test_unknown_backend_is_refused_with_the_available_list():
         assert name in out.stderr
 
 
+@pytest.mark.parametrize("command", ["train", "distill"])
+def test_unknown_mixed_engine_is_refused_before_the_run_starts(tmp_path, command):
+    """--mix-backends engines are checked like --backend: named in the error, nothing written."""
+    out = tmp_path / "run"
+    extra = ["--teacher", str(tmp_path / "t.pt")] if command == "distill" else []
+    res = run_cli(command, "--backend", "mujoco", "--mix-backends", "bulletproof", "--out", str(out), *extra)
+    assert res.returncode != 0 and "unknown backend 'bulletproof'" in res.stderr
+    assert not out.exists()
+
+
 def test_robots_check_prints_a_summary(capsys):
     assert main(["robots", "check", "default"]) == 0
     text = capsys.readouterr().out

@@ -58,8 +58,7 @@ def add_distill_parser(sub, backend_arg, robot_args, check_backend) -> None:
     p.add_argument("--resume", type=Path, default=None, help="continue the run in this folder exactly")
 
     def run(args: argparse.Namespace) -> int:
-        for engine in (args.backend, *(args.mix_backends or ())):
-            check_backend(engine)
+        check_backend(args.backend, *(args.mix_backends or ()))
         return cmd_distill(args)
 
     p.set_defaults(func=run)
