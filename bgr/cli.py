@@ -13,7 +13,7 @@ def _backend_arg(parser: argparse.ArgumentParser, default: str = "mujoco") -> No
 
 
 def _check_backend(*names: str) -> None:
-    """Exit with the install hint of the first engine in `names` that is not installed."""
+    """Exit naming the first engine in `names` that is unknown or not installed (with its install hint)."""
     from bgr.backends import BackendUnavailable, backend_class
 
     try:
