@@ -92,7 +92,7 @@ SMALL = PPOConfig(steps_per_env=12, epochs=4, minibatches=2, lr=3e-3, entropy_co
 
 
 def mean_step_reward(trainer: PPOTrainer, iterations: int = 2) -> float:
-    trainer.rollout.stats.pop()
+    trainer.rollout.stats.pop_episodes()                  # start from a clean count
     rewards = []
     for _ in range(iterations):
         rewards.append(float(trainer.rollout.collect()["next", "reward"].mean()))

@@ -56,10 +56,6 @@ class EpisodeStats:
         done, self.finished = self.finished, []
         return done
 
-    def pop(self) -> dict[str, float]:
-        """Means over the episodes finished since the last pop (empty dict if none)."""
-        return episode_means(self.pop_episodes())
-
     def state_dict(self) -> dict:
         return {"ret": self.ret.copy(), "length": self.length.copy(), "lifted": self.lifted.copy(),
                 "terms": self.terms.copy()}
