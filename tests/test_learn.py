@@ -302,3 +302,36 @@ def test_teacher_warm_start_and_mixed_engine_run(tmp_path, capfd):
     assert not (tmp_path / "bad").exists()
     assert main(["train", "--resume", str(mixed), "--init", str(first)]) == 2
     assert re.search("--init cannot change", capfd.readouterr().err)
+
+
+def test_teacher_warm_start_from_the_shipped_policy_trains_the_critic_first(tmp_path):
+    """`bgr train --init teacher`: the actor starts as the shipped teacher's (same weights) and, during the
+    default 20-iteration critic warm-up, stays exactly it while the fresh critic learns (lr > 0); the policy
+    file's hash is stored; a negative warm-up is refused naming the flag."""
+    from bgr.cli import main
+    from bgr.learn.checkpoint import file_sha256
+    from bgr.learn.policies import shipped_policy_path
+    from bgr.learn.run import read_config
+    from bgr.robot.loader import load_robot
+
+    shipped = shipped_policy_path("teacher", load_robot("default"))
+    actor = load_checkpoint(shipped, kind="teacher")["actor"]
+    tiny = ["--steps-per-env", "4", "--threads", "1", "--torch-threads", "1", "--checkpoint-minutes", "0"]
+    run = tmp_path / "fine"
+    assert main(["train", "--init", "teacher", "--num-envs", "2", "--budget", "16", "--out", str(run), *tiny]) == 0
+    end = load_checkpoint(run / "checkpoint.pt", kind="teacher-run")["trainer"]
+    assert end["iterations"] == 2
+    assert all(torch.equal(actor[k], end["actor"][k]) for k in actor)
+    fresh = load_checkpoint(run / "checkpoint.pt", kind="teacher-run")["trainer"]["config"]
+    assert fresh["critic_warmup_iterations"] == 20
+    stored = read_config(run)
+    assert stored["init"] == str(shipped.resolve()) and stored["init_sha256"] == file_sha256(shipped)
+
+    # warm-up 0: the actor moves in the first iteration
+    moved = tmp_path / "moved"
+    assert main(["train", "--init", str(shipped), "--critic-warmup", "0", "--num-envs", "2", "--budget", "8",
+                 "--out", str(moved), *tiny]) == 0
+    after = load_checkpoint(moved / "checkpoint.pt", kind="teacher-run")["trainer"]["actor"]
+    assert not all(torch.equal(actor[k], after[k]) for k in actor)
+    assert main(["train", "--init", "teacher", "--critic-warmup", "-1", "--out", str(tmp_path / "bad")]) == 2
+    assert not (tmp_path / "bad").exists()

@@ -7,6 +7,7 @@ from pathlib import Path
 
 from bgr.cli.flags import (backend_flag, check_backends, objects_mixture_flag, output_folder, randomize_flag,
                            robot_flags, run_config_of, spawn_flag)
+from bgr.errors import UsageError
 from bgr.learn.ppo import PPOConfig
 from bgr.learn.train import TeacherRunConfig, check_beta, train_teacher
 from bgr.objects.library import object_mixture
@@ -32,9 +33,13 @@ def register(sub) -> None:
                    help="synergy blending of Eq. 1 in [0, 1] (0: joint space, 1: on the PCA manifold); "
                         "default 0.5; stored in RUN/config.json and the policy, kept on --resume")
     randomize_flag(p, "the teacher's episodes")
-    p.add_argument("--init", type=Path, default=None, metavar="RUN",
-                   help="start actor and critic from this teacher run folder's checkpoint (same robot, network "
-                        "and beta), e.g. to fine-tune a teacher on another engine; default: from scratch")
+    p.add_argument("--init", default=None, metavar="RUN|POLICY",
+                   help="fine-tune instead of starting from scratch: a teacher run folder (its actor and critic; "
+                        "same robot), a teacher policy file (its actor; same hand), or `teacher` for the shipped "
+                        "teacher of the robot's hand; same network and beta")
+    p.add_argument("--critic-warmup", type=int, default=None, metavar="ITERATIONS",
+                   help="first iterations that train the critic only; default: 20 with a policy --init (which "
+                        "brings no critic), else 0")
     p.add_argument("--mix-backends", nargs="+", default=None, metavar="ENGINE",
                    help="a mixed-engine run: these engines' worlds join --backend's in every PPO iteration "
                         "(--num-envs split evenly); default: none")
@@ -49,6 +54,13 @@ def teacher_config(ns):
     run_config_of turns the ValueErrors of the parsers into UsageErrors."""
     ppo = PPOConfig()
     overrides = {k: getattr(ns, k) for k in ("steps_per_env", "lr", "epochs") if getattr(ns, k) is not None}
+    warmup = ns.critic_warmup
+    if warmup is None:
+        warmup = 20 if ns.init is not None and (ns.init == "teacher" or Path(ns.init).is_file()) else 0
+    if warmup < 0:
+        raise UsageError(f"--critic-warmup: expected a number of iterations >= 0, got {warmup}")
+    if warmup:
+        overrides["critic_warmup_iterations"] = warmup
     if overrides:
         ppo = replace(ppo, **overrides)
     task = GraspLiftConfig()
@@ -71,7 +83,8 @@ def teacher_config(ns):
 
 def run(ns) -> int:
     check_backends(ns.backend, *(ns.mix_backends or ()))
-    cfg = run_config_of(ns, teacher_config, frozen=("beta", "randomize", "init", "mix_backends", "spawn"))
+    cfg = run_config_of(ns, teacher_config, frozen=("beta", "randomize", "init", "critic_warmup", "mix_backends",
+                                                                "spawn"))
     folder = train_teacher(cfg, output_folder(ns.out), ns.resume, budget=ns.budget if ns.resume is not None else None)
     print(f"teacher run finished: {folder}/policy.pt")
     return 0

@@ -42,11 +42,17 @@ class PPOConfig:
     critic_coeff: float = 0.5
     max_grad_norm: float = 1.0
     network: NetworkConfig = field(default_factory=NetworkConfig)
+    # Iterations at the start of the run that train the critic only (the actor is held): a warm start
+    # from a policy file brings an actor without its critic, whose advantages are noise until it has learnt.
+    critic_warmup_iterations: int = 0
 
     def __post_init__(self) -> None:
         for name in ("steps_per_env", "epochs", "minibatches"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"PPOConfig.{name}: expected a positive integer, got {getattr(self, name)}")
+        if int(self.critic_warmup_iterations) < 0:
+            raise ValueError("PPOConfig.critic_warmup_iterations: expected an integer >= 0, got "
+                             f"{self.critic_warmup_iterations}")
         if not 0 < self.gamma <= 1 or not 0 <= self.lmbda <= 1:
             raise ValueError(f"PPOConfig: need 0 < gamma <= 1 and 0 <= lmbda <= 1, got {self.gamma}, {self.lmbda}")
 
@@ -110,13 +116,15 @@ class PPOTrainer:
         n = batch.shape[0]
         per = max(1, n // cfg.minibatches)
         logs: dict[str, list[float]] = {}
+        critic_only = self.iterations < cfg.critic_warmup_iterations
         with set_recurrent_mode(True):
             for _ in range(cfg.epochs):
                 perm = torch.randperm(n)
                 for k in range(0, n - per + 1, per):
                     mb = batch[perm[k:k + per]]
                     out = self.loss(mb)
-                    total = out["loss_objective"] + out["loss_critic"] + out.get("loss_entropy", 0.0)
+                    total = out["loss_critic"] if critic_only else (
+                        out["loss_objective"] + out["loss_critic"] + out.get("loss_entropy", 0.0))
                     self.optim.zero_grad(set_to_none=True)
                     total.backward()
                     grad = torch.nn.utils.clip_grad_norm_(self.params, cfg.max_grad_norm)

@@ -15,6 +15,7 @@ from bgr.errors import MissingFileError, UsageError
 from bgr.learn.models import NetworkConfig
 from bgr.learn.checkpoint import file_sha256, load_checkpoint
 from bgr.control.synergy import synergy_from_state, synergy_state
+from bgr.learn.policies import shipped_policy_path
 from bgr.learn.ppo import PPOConfig, PPOTrainer
 from bgr.learn.run import RunSetup, build_envs, extend_budget, read_config, run_until_budget, tuples, write_config
 from bgr.objects.library import object_mixture
@@ -28,8 +29,9 @@ class TeacherRunConfig(RunSetup):
 
     ppo: PPOConfig = field(default_factory=PPOConfig)
     task: GraspLiftConfig = field(default_factory=GraspLiftConfig)
-    # Warm start (`--init RUN`): the teacher run folder whose checkpointed actor and critic the run starts
-    # from, absolute, and its checkpoint's hash; "" from scratch (as every run before the field existed).
+    # Warm start (`--init RUN|POLICY`): the teacher run folder (actor and critic) or teacher policy file
+    # (actor) the run starts from, absolute, and its file's hash; "" from scratch (as every run before
+    # the field existed).
     init: str = ""
     init_sha256: str = ""
 
@@ -56,20 +58,33 @@ def build_trainer(cfg: TeacherRunConfig) -> PPOTrainer:
 
 
 def warm_start(trainer: PPOTrainer, cfg: TeacherRunConfig) -> None:
-    """Start actor and critic (and the synergy basis) from the checkpoint of the teacher run `cfg.init`.
+    """Start the run from `cfg.init`: a teacher run folder (actor, critic and synergy basis of its checkpoint)
+    or a teacher policy file such as a shipped teacher.pt (actor and basis; the critic starts afresh, so
+    give the run `critic_warmup_iterations`).
 
-    The run must be of the same robot, network and beta: refused otherwise (the optimiser starts afresh).
+    The source must be of the same network and beta (and hand, or robot for a run): refused otherwise
+    (the optimiser starts afresh).
     """
-    where = f"--init {cfg.init}"
-    theirs = TeacherRunConfig.from_dict(read_config(Path(cfg.init)))
-    if theirs.task.beta != cfg.task.beta or theirs.ppo.network != cfg.ppo.network:
-        raise UsageError(f"{where}: a teacher of beta {theirs.task.beta:g} and network {asdict(theirs.ppo.network)}; "
+    where, init = f"--init {cfg.init}", Path(cfg.init)
+    if init.is_file():
+        payload = load_checkpoint(init, kind="teacher", robot=trainer.base_env.robot)
+        beta, network = float(payload["beta"]), NetworkConfig(**tuples(payload["network"]))
+    else:
+        theirs = TeacherRunConfig.from_dict(read_config(init))
+        beta, network = theirs.task.beta, theirs.ppo.network
+    if beta != cfg.task.beta or network != cfg.ppo.network:
+        raise UsageError(f"{where}: a teacher of beta {beta:g} and network {asdict(network)}; "
                          f"this run trains beta {cfg.task.beta:g} and {asdict(cfg.ppo.network)}")
-    state = load_checkpoint(Path(cfg.init) / "checkpoint.pt", kind="teacher-run", robot=trainer.base_env.robot)
-    trainer.actor.load_state_dict(state["trainer"]["actor"])
-    trainer.critic.load_state_dict(state["trainer"]["critic"])
+    if init.is_file():
+        trainer.actor.load_state_dict(payload["actor"])
+        synergy = payload["synergy"]
+    else:
+        state = load_checkpoint(init / "checkpoint.pt", kind="teacher-run", robot=trainer.base_env.robot)
+        trainer.actor.load_state_dict(state["trainer"]["actor"])
+        trainer.critic.load_state_dict(state["trainer"]["critic"])
+        synergy = state["trainer"]["synergy"]
     for env in trainer.envs:
-        env.synergy = synergy_from_state(state["trainer"]["synergy"])
+        env.synergy = synergy_from_state(synergy)
 
 
 def teacher_policy_payload(trainer: PPOTrainer, cfg: TeacherRunConfig) -> dict:
@@ -99,12 +114,15 @@ def train_teacher(cfg: TeacherRunConfig | None, out: Path | None = None, resume:
         if (folder / "checkpoint.pt").exists():
             raise FileExistsError(f"{folder} already holds a run; pass --resume {folder} to continue it")
         if cfg.init:
-            init = Path(cfg.init).resolve()
-            missing = [name for name in ("checkpoint.pt", "config.json") if not (init / name).is_file()]
-            if missing:
-                raise MissingFileError(f"--init {cfg.init}: no {' or '.join(missing)} there (expected a `bgr train` "
-                                        "run folder)")
-            cfg = dataclasses.replace(cfg, init=str(init), init_sha256=file_sha256(init / "checkpoint.pt"))
+            init = (shipped_policy_path("teacher", load_robot(cfg.robot, asset_dir=cfg.asset_dir))
+                    if cfg.init == "teacher" else Path(cfg.init).resolve())
+            if not init.is_file():
+                missing = [name for name in ("checkpoint.pt", "config.json") if not (init / name).is_file()]
+                if missing:
+                    raise MissingFileError(f"--init {cfg.init}: no {' or '.join(missing)} there (expected a "
+                                            "`bgr train` run folder or a teacher policy file)")
+            source = init if init.is_file() else init / "checkpoint.pt"
+            cfg = dataclasses.replace(cfg, init=str(init), init_sha256=file_sha256(source))
     trainer = build_trainer(cfg)
     if resume is None:
         try:
