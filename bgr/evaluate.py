@@ -383,6 +383,9 @@ class EvalRequest:
     grid: WorkspaceGrid = WorkspaceGrid()
     record_quality: bool = False
     perturbation: Perturbation = Perturbation()
+    arm_controller: str = "dls"          # arm modules (bgr.arm_eval): "dls" | "qp"
+    scene: str = "table"                 # "table" | "obstacles" | "bulb"
+    smooth_arm: bool | None = None       # Ruckig smoothing; None: the deployment modules only
 
 
 def evaluate_request(req: EvalRequest, progress: bool = True, quality_sink: list | None = None) -> dict:
@@ -390,4 +393,5 @@ def evaluate_request(req: EvalRequest, progress: bool = True, quality_sink: list
     return evaluate(req.backend, req.robot, req.policy, req.episodes, req.seed, req.num_envs, req.threads,
                     req.asset_dir, req.protocol, progress, objects=req.objects, arm=req.arm,
                     perturbation=req.perturbation, task=req.task, record_quality=req.record_quality,
-                    dynamic=req.dynamic, grid=req.grid, quality_sink=quality_sink)
+                    dynamic=req.dynamic, grid=req.grid, quality_sink=quality_sink, arm_controller=req.arm_controller,
+                    scene=req.scene, smooth_arm=req.smooth_arm)

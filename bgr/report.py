@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from bgr.io import atomic_write_bytes, atomic_write_json, atomic_write_text
-from bgr.tasks.evaluation import fault_breakdown
+from bgr.tasks.evaluation import arm_rows, fault_breakdown
 
 FIGSIZE = (6.4, 4.8)     # inches; at DPI the PNGs are 640 x 480 pixels
 DPI = 100
@@ -133,6 +133,7 @@ def report_markdown(s: dict, figures: list[str]) -> str:
              f"| re-grasps per episode | {s.get('regrasps_mean', 0.0):.2f} "
              f"({s.get('successes_after_regrasp', 0)} successes after a re-grasp) |",
              f"| physics faults | {s['physics_faults']}{fault_breakdown(s)} |"]
+    lines += [f"| {k} | {v} |" for k, v in arm_rows(s)]
     if "dynamic" in s:
         d = s["dynamic"]
         lines += [f"| dynamic: moved at | {d['move_at_s']} s, mean {100 * d['mean_move_m']:.1f} cm "

@@ -170,11 +170,31 @@ def format_table(summary: dict, title: str) -> str:
         ("re-grasps per episode", f"{summary.get('regrasps_mean', 0.0):.2f}  "
                                   f"({summary.get('successes_after_regrasp', 0)} successes after a re-grasp)"),
         ("episodes with a physics fault", f"{summary['physics_faults']}" + fault_breakdown(summary)),
+        *arm_rows(summary),
     ]
     width = max(len(k) for k, _ in rows)
     lines = [title, "-" * max(len(title), width + 24)]
     lines += [f"{k:<{width}}  {v}" for k, v in rows]
     return "\n".join(lines)
+
+
+def arm_rows(summary: dict) -> list[tuple[str, str]]:
+    """(label, value) rows of an arm-module evaluation's figures (summary["arm_eval"]); none without one."""
+    a = summary.get("arm_eval")
+    if not a:
+        return []
+    rows = [("arm module", f"{a['arm_module']}, {a['arm_controller']} controller, scene {a['scene']}, "
+                           f"{'Ruckig-smoothed' if a['arm_smoothing'] else 'unsmoothed'}"),
+            ("task success", f"{100 * a['task_success']:.1f} %")]
+    if "placed" in a:
+        err = a.get("place_error_m_median")
+        rows.append(("placed", f"{100 * a['placed']:.1f} %" + ("" if err is None else
+                                                                 f"  (median error {100 * err:.1f} cm)")))
+    jerk = a.get("peak_arm_jerk") or {}
+    if jerk.get("median") is not None:
+        rows.append(("peak arm jerk", f"median {jerk['median']:.1f}, max {jerk['max']:.1f} rad/s^3"))
+    rows.append(("episodes touching an obstacle", f"{100 * a['arm_obstacle_contact_rate']:.1f} %"))
+    return rows
 
 
 def fault_breakdown(summary: dict) -> str:

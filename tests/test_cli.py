@@ -96,3 +96,36 @@ def test_evaluation_flags_state_the_evaluations_default_batch():
     for command in (["eval"], ["analyze-score"], ["ablate", "--out", "runs/ablate"]):
         args = parser.parse_args(command)
         assert args.num_envs == 0 and args.seed == 0 and args.threads == 0
+
+
+def test_eval_arm_flags_reach_the_request_and_bad_mixes_are_refused(capsys):
+    """--arm/--arm-controller/--scene/--smooth-arm land in the EvalRequest; a mix no arm module runs (the
+    lightbulb without its bulb, an arm flag with --table2) exits 2 naming the flags."""
+    from bgr.cli import build_parser
+    from bgr.cli.evaluate import eval_request
+
+    ns = build_parser().parse_args(["eval", "--arm", "fsm", "--arm-controller", "qp", "--scene", "obstacles",
+                                    "--smooth-arm"])
+    req = eval_request(ns)
+    assert (req.arm, req.arm_controller, req.scene, req.smooth_arm) == ("fsm", "qp", "obstacles", True)
+    assert eval_request(build_parser().parse_args(["eval"])).smooth_arm is None
+    assert main(["eval", "--arm", "lightbulb", "--episodes", "1"]) == 2
+    assert "--arm lightbulb" in (err := capsys.readouterr().err) and "needs scene 'bulb'" in err
+    assert main(["eval", "--table2", "--arm-controller", "qp"]) == 2
+    assert "--arm-controller does not apply with --table2" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_eval_pick_place_reports_its_arm_figures(tmp_path, capsys):
+    """`bgr eval --arm pick-place --arm-controller qp --out`: results.json's arm figures name the module and
+    controller, its placed rate is the share of fault-free episode records placed, report.md shows them."""
+    assert main(["eval", "--arm", "pick-place", "--arm-controller", "qp", "--episodes", "2", "--num-envs", "2",
+                 "--threads", "1", "--out", str(tmp_path)]) == 0
+    assert "task success" in capsys.readouterr().out
+    results = json.loads((tmp_path / "results.json").read_text())
+    arm = results["arm_eval"]
+    assert (arm["arm_module"], arm["arm_controller"], arm["arm_smoothing"]) == ("pick-place", "qp", True)
+    valid = [o for o in results["outcomes"] if not o["physics_fault"]]
+    assert arm["placed"] == pytest.approx(sum(o["placed"] for o in valid) / len(valid))
+    report = (tmp_path / "report.md").read_text()
+    assert "| arm module | pick-place, qp controller, scene table, Ruckig-smoothed |" in report

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from bgr.arm_eval import ARM_MODULES, ArmEval
 from bgr.cli.flags import (backend_flag, check_backends, command_line, evaluation_flags, output_folder, perturb_flag,
                            perturbation_of, robot_flags)
 from bgr.errors import UsageError
@@ -12,6 +13,7 @@ from bgr.experiments.table2 import Table2Request, table2, table2_markdown
 from bgr.report import write_report
 from bgr.tasks.evaluation import EvalProtocol, format_table
 from bgr.tasks.protocols import DynamicProtocol, WorkspaceGrid
+from bgr.tasks.scenes import SCENES
 
 
 def register(sub) -> None:
@@ -24,9 +26,18 @@ def register(sub) -> None:
                      objects_help="object set name (see docs/evaluation.md) or a folder of imported objects; with "
                                   "--table2 a comma-separated list, one static column each",
                      episodes_help="episodes (workspace: per grid cell; --table2: per static cell)")
-    ev.add_argument("--arm", choices=("own", "timer"), default="own",
+    ev.add_argument("--arm", choices=("own", *ARM_MODULES), default="own",
                     help="own: the method's arm (scripted: timer 1.5 s, learned: grasp-score FSM); timer: lift 5 s "
-                         "after engaging (the 'no grasp score' baseline)")
+                         "after engaging (the 'no grasp score' baseline); fsm, pick-place, track, lightbulb: that arm "
+                         "module, with task success, arm jerk and obstacle contacts recorded (docs/arm_modules.md)")
+    ev.add_argument("--arm-controller", choices=("dls", "qp"), default="dls",
+                    help="palm twist to joint velocities: damped least squares (as in training) or the QP arm with "
+                         "joint, velocity and collision constraints; default: %(default)s")
+    ev.add_argument("--scene", choices=SCENES, default="table",
+                    help="table (training), obstacles (boxes by the arm's path), bulb (a bulb in its socket, for "
+                         "--arm lightbulb); MuJoCo only except table; default: %(default)s")
+    ev.add_argument("--smooth-arm", action="store_true",
+                    help="Ruckig-smooth the arm commands of --arm own/fsm/timer (the deployment modules always are)")
     ev.add_argument("--task", choices=("static", "dynamic", "workspace"), default="static",
                     help="evaluation protocol; default: %(default)s")
     ev.add_argument("--grid", default=None, help="workspace grid NX,NY (default 7,7)")
@@ -57,6 +68,8 @@ def check_mode_flags(ns) -> None:
         bad = [f"--{n}" for n, default in (("task", "static"), ("arm", "own")) if getattr(ns, n) != default]
         bad += ["--quality"] if ns.quality else []
         bad += ["--perturb"] if ns.perturb else []
+        bad += [f"--{n.replace('_', '-')}" for n, default in (("arm_controller", "dls"), ("scene", "table"))
+                if getattr(ns, n) != default] + (["--smooth-arm"] if ns.smooth_arm else [])
     else:
         bad = [f"--{n.replace('_', '-')}" for n in ("teacher_row", "dynamic_episodes", "cell_episodes") if given(n)]
         if ns.task != "workspace":
@@ -91,7 +104,8 @@ def eval_request(ns):
                        threads=ns.threads, arm=None if ns.arm == "own" else ns.arm, task=ns.task,
                        protocol=EvalProtocol(window_s=ns.window), dynamic=dynamic_protocol(ns.move_at),
                        grid=workspace_grid(ns.grid, ns.extent), record_quality=ns.quality,
-                       perturbation=perturbation_of(ns.perturb))
+                       perturbation=perturbation_of(ns.perturb), arm_controller=ns.arm_controller, scene=ns.scene,
+                       smooth_arm=True if ns.smooth_arm else None)
 
 
 def table2_request(ns):
@@ -105,8 +119,19 @@ def table2_request(ns):
                          dynamic=dynamic_protocol(ns.move_at), with_teacher=ns.teacher_row)
 
 
+def check_arm_flags(ns) -> None:
+    """Refuse a mix of --arm, --arm-controller, --scene and --smooth-arm that no arm module runs."""
+    if (ns.arm, ns.arm_controller, ns.scene, ns.smooth_arm) == ("own", "dls", "table", False):
+        return
+    try:
+        ArmEval("fsm" if ns.arm == "own" else ns.arm, ns.arm_controller, ns.scene, True if ns.smooth_arm else None)
+    except ValueError as err:
+        raise UsageError(f"--arm {ns.arm} --arm-controller {ns.arm_controller} --scene {ns.scene}: {err}") from None
+
+
 def run(ns) -> int:
     check_mode_flags(ns)
+    check_arm_flags(ns)
     check_backends(ns.backend)
     out = output_folder(ns.out)
     if ns.table2:
