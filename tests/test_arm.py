@@ -46,7 +46,9 @@ def _input(palm_pos, obj, score, time) -> ArmInput:
 
 
 def test_training_arm_reach_engage_freeze_lift_and_return():
-    cfg = TrainingArmConfig(reach_offset=(0.0, 0.0, 0.06), engage_distance=0.02, table_z=0.05, h_lift=0.2)
+    # The distance rule alone (stall_distance 0): world 1's palm stands still short of its target.
+    cfg = TrainingArmConfig(reach_offset=(0.0, 0.0, 0.06), engage_distance=0.02, stall_distance=0.0, table_z=0.05,
+                            h_lift=0.2)
     arm = TrainingArm(2, cfg)
     obj = np.array([[0.5, 0.1, 0.08], [0.6, -0.1, 0.08]])
     far = obj + [0.0, 0.0, 0.4]
@@ -125,3 +127,38 @@ def test_timer_arm_lifts_exactly_after_delay_and_ignores_score():
     assert arm.phase[0] == R
     arm.act(_input(reach, obj, 0.0, 7.0))
     assert arm.phase[0] == L
+
+
+def test_a_palm_stopped_short_of_its_target_engages_after_the_stall_time_and_holds_there():
+    """Guarded reach: a palm blocked 5 cm above its target (a tall object's top) engages once it has moved
+    slower than stall_speed for stall_time, with the target frozen where the palm stopped; a palm still
+    moving at 2 cm/s, or stopped farther than stall_distance, does not engage."""
+    cfg = TrainingArmConfig(reach_offset=(0.0, 0.0, 0.06), engage_distance=0.02, stall_distance=0.08,
+                            stall_speed=0.01, stall_time=0.3, table_z=0.05, h_lift=0.2)
+    arm = TrainingArm(3, cfg)
+    obj = np.array([[0.5, 0.0, 0.08]] * 3)
+    reach = obj + [0.0, 0.0, 0.06]
+    start = reach + [[0.0, 0.0, 0.05], [0.0, 0.0, 0.06], [0.0, 0.0, 0.10]]
+    arm.reset(None, _input(start, obj, 0.0, 0.0))
+    dt = 0.084
+    engaged_at = [None] * 3
+    for k in range(12):
+        t = k * dt
+        palm = start + [[0.0, 0.0, 0.0], [0.0, 0.0, -0.02 * t], [0.0, 0.0, 0.0]]   # world 1 creeps down at 2 cm/s
+        cmd = arm.act(_input(palm, obj, 0.0, t))
+        for i in range(3):
+            if cmd.engage[i] and engaged_at[i] is None:
+                engaged_at[i] = t
+    # World 0 stood still from t = 0: the first step at least 0.3 s after its first (still) interval began.
+    assert engaged_at[0] == pytest.approx(4 * dt)
+    np.testing.assert_allclose(arm.frozen_target[0, :3], start[0])
+    assert engaged_at[1] is None and engaged_at[2] is None
+    # Lifting starts from the blocked pose: the lift target keeps its x, y.
+    cmd = arm.act(_input(start, obj, 0.9, 12 * dt))
+    np.testing.assert_allclose(cmd.palm_target[0, :3], [0.5, 0.0, 0.25])
+
+
+def test_stall_rule_parameters_are_validated():
+    for name in ("stall_distance", "stall_speed", "stall_time"):
+        with pytest.raises(ValueError, match=name):
+            TrainingArmConfig(**{name: -0.1})

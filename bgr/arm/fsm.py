@@ -1,8 +1,9 @@
 """Training-time arm module (paper Sec. "Arm Module"): reach, engage, and a score-driven reach/lift FSM.
 
 Reach: servo the palm to the object estimate plus a fixed offset, palm facing down; engage (g_t = 1)
-once the palm is within engage_distance of that target, then freeze the target (a palm that kept
-tracking a lifting object would run away). Lift: the frozen reach pose raised to an absolute
+once the palm is within engage_distance of that target, or where it stopped short of it (a guarded
+move blocked by a tall object's top or, for a flat one, by the fingers on the table), then freeze
+the target (a palm that kept tracking a lifting object would run away). Lift: the frozen reach pose raised to an absolute
 height. The phase follows the grasp score with hysteresis and is reversible (lift -> reach).
 """
 
@@ -45,12 +46,19 @@ class ReachLiftConfig:
       a half turn about world x, points the palm frame's +z down (palm facing the table when the
       robot's palm frame has its normal along +z).
     engage_distance: palm-to-reach-target distance (m) below which g_t becomes 1.
+    stall_distance, stall_speed, stall_time: engage also where the palm, within stall_distance (m) of
+      the target, has moved slower than stall_speed (m/s) for stall_time (s): it is blocked by contact
+      and would never reach engage_distance (the target is then frozen where the palm stopped);
+      stall_distance 0 turns this off.
     table_z, h_lift: the lift goal is the frozen reach pose with z = table_z + h_lift (absolute).
     """
 
     reach_offset: tuple[float, float, float] = (0.0, 0.0, 0.06)
     palm_quat: tuple[float, float, float, float] = (0.0, 1.0, 0.0, 0.0)
     engage_distance: float = 0.02
+    stall_distance: float = 0.08
+    stall_speed: float = 0.01
+    stall_time: float = 0.3
     table_z: float = 0.0
     h_lift: float = 0.2
 
@@ -62,6 +70,9 @@ class ReachLiftConfig:
                              f"got {self.palm_quat}")
         if not self.engage_distance > 0:
             raise ValueError(f"{type(self).__name__}.engage_distance: must be > 0, got {self.engage_distance}")
+        for name in ("stall_distance", "stall_speed", "stall_time"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"{type(self).__name__}.{name}: must be >= 0, got {getattr(self, name)}")
         if not self.h_lift > 0:
             raise ValueError(f"{type(self).__name__}.h_lift: must be > 0, got {self.h_lift}")
 
@@ -93,6 +104,9 @@ class ReachEngageArm(ArmModule):
         self.engage_time = np.full(N, np.nan)
         self.frozen_target = np.full((N, 7), np.nan)
         self.phase = np.full(N, int(Phase.REACH))
+        self.prev_palm = np.full((N, 3), np.nan)       # the palm position and time of the previous act
+        self.prev_time = np.full(N, np.nan)
+        self.stopped_since = np.full(N, np.nan)        # when the palm stopped short of the target
 
     def set_reach_offset(self, env_ids, offset) -> None:
         """Per-world reach offsets (palm-offset randomisation): offset (len(env_ids), 3) or (3,)."""
@@ -110,6 +124,7 @@ class ReachEngageArm(ArmModule):
         self.engage_time[ids] = np.nan
         self.frozen_target[ids] = np.nan
         self.phase[ids] = int(Phase.REACH)
+        self.prev_palm[ids], self.prev_time[ids], self.stopped_since[ids] = np.nan, np.nan, np.nan
 
     def live_reach_target(self, arm_input: ArmInput) -> np.ndarray:
         """(N, 7) object estimate + reach offset, fixed palm orientation."""
@@ -119,12 +134,29 @@ class ReachEngageArm(ArmModule):
     def _update_engage(self, arm_input: ArmInput) -> np.ndarray:
         """Engage (and freeze the target) where the palm reached it; returns the reach pose (N, 7)."""
         live = self.live_reach_target(arm_input)
-        dist = np.linalg.norm(arm_input.palm_pose[:, :3] - live[:, :3], axis=1)
-        new = ~self.engaged & (dist < self.config.engage_distance)
-        self.engaged |= new
-        self.frozen_target[new] = live[new]
-        self.engage_time[new] = arm_input.time[new]
+        palm, t = arm_input.palm_pose[:, :3], arm_input.time
+        dist = np.linalg.norm(palm - live[:, :3], axis=1)
+        stalled = self._stalled(palm, t, dist)
+        reached = ~self.engaged & (dist < self.config.engage_distance)
+        blocked = ~self.engaged & ~reached & stalled
+        self.engaged |= reached | blocked
+        self.frozen_target[reached] = live[reached]
+        self.frozen_target[blocked] = np.concatenate([palm[blocked], live[blocked, 3:]], axis=1)
+        self.engage_time[reached | blocked] = t[reached | blocked]
         return np.where(self.engaged[:, None], self.frozen_target, live)
+
+    def _stalled(self, palm: np.ndarray, t: np.ndarray, dist: np.ndarray) -> np.ndarray:
+        """Where the palm has stayed within stall_distance of the target, slower than stall_speed, for
+        stall_time (N,) bool; updates the palm's previous position and the stop's start."""
+        cfg = self.config
+        dt = t - self.prev_time
+        with np.errstate(invalid="ignore", divide="ignore"):
+            slow = (dt > 0) & (np.linalg.norm(palm - self.prev_palm, axis=1) < cfg.stall_speed * dt) \
+                & (dist < cfg.stall_distance)
+        self.stopped_since = np.where(slow, np.where(np.isnan(self.stopped_since), self.prev_time,
+                                                     self.stopped_since), np.nan)
+        self.prev_palm, self.prev_time = palm.copy(), np.asarray(t, dtype=float).copy()
+        return slow & (t - self.stopped_since >= cfg.stall_time - 1e-9)
 
     def lift_target(self, reach_pose: np.ndarray) -> np.ndarray:
         """The reach pose with its z set to table_z + h_lift."""

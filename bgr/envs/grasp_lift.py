@@ -59,10 +59,15 @@ def _arrays_of(obj) -> dict[str, np.ndarray]:
     return {k: v.copy() for k, v in vars(obj).items() if isinstance(v, np.ndarray)}
 
 
+# Arrays added to a module after snapshots existed: a snapshot without them keeps the module's values
+# (the arm's stall detection starts afresh, as after a reset).
+ADDED_STATE = {"arm": {"prev_palm", "prev_time", "stopped_since"}}
+
+
 def _load_arrays(obj, state: dict, name: str) -> None:
     """Write arrays back onto obj's attributes, checking that names and shapes match."""
     current = _arrays_of(obj)
-    if set(state) != set(current):
+    if set(state) != set(current) and set(state) != set(current) - ADDED_STATE.get(name, set()):
         raise ValueError(f"set_state({name}): expected arrays {sorted(current)}, got {sorted(state)}")
     for k, v in state.items():
         v = np.asarray(v, dtype=current[k].dtype)
