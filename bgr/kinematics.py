@@ -14,7 +14,7 @@ import numpy as np
 from bgr.errors import BgrError
 from bgr.geometry import make_transform, rotvec_exp
 from bgr.robot.spec import RobotSpecError
-from bgr.robot.urdf import UrdfJoint, UrdfModel, read_urdf
+from bgr.robot.urdf import UrdfJoint, UrdfModel, composed_model, read_urdf
 
 _MOVABLE = ("revolute", "continuous", "prismatic")
 _SUPPORTED = _MOVABLE + ("fixed",)
@@ -121,7 +121,14 @@ class SerialChain:
 
         base_pos/quat: world pose of base_link. tip_offset_pos/quat: the tip frame in tip_link.
         """
-        model = _read(urdf_path)
+        return cls.from_model(_read(urdf_path), base_link, tip_link, joint_names, tip_offset_pos, tip_offset_quat,
+                              base_pos, base_quat)
+
+    @classmethod
+    def from_model(cls, model: UrdfModel, base_link: str, tip_link: str, joint_names: Sequence[str],
+                   tip_offset_pos=(0.0, 0.0, 0.0), tip_offset_quat=(1.0, 0.0, 0.0, 0.0),
+                   base_pos=(0.0, 0.0, 0.0), base_quat=(1.0, 0.0, 0.0, 0.0)) -> "SerialChain":
+        """`from_urdf` on a parsed model (e.g. a robot's composed description)."""
         chain = _path_joints(model, base_link, tip_link)
         for j in chain:
             if j.type not in _SUPPORTED or j.mimic:
@@ -230,28 +237,22 @@ class SerialChain:
 def palm_chain(spec) -> SerialChain:
     """The arm chain of a RobotSpec from its base link to the palm frame, mounted at spec.mount_pos/quat.
 
-    The palm link may be in the arm's URDF (description[0]) or in a later description part fixed
-    to a link of it; every joint between the arm's last joint and the palm must be fixed.
+    Read from the composed description (every part, drops applied, .xacro compiled; the URDF's own limits):
+    every joint between the arm's last joint and the palm must be fixed.
     """
-    parts = spec.description
-    for p in parts:
-        if Path(p.file).suffix.lower() != ".urdf":
-            raise KinematicsError(f"palm_chain: description part {p.file} is not a URDF; "
-                                  "the engine-free kinematics reads URDF only")
-    arm_urdf = parts[0].file
+    try:
+        model = composed_model(spec.description)
+    except RobotSpecError as exc:
+        raise KinematicsError(str(exc)) from None
     palm = spec.hand.palm
-    palm_T = make_transform(palm.pos, palm.quat)
-    mount = dict(base_pos=spec.mount_pos, base_quat=spec.mount_quat)
-    if palm.link in urdf_links(arm_urdf):
-        chain = SerialChain.from_urdf(arm_urdf, spec.base_link, palm.link, spec.arm.joints, **mount)
-        return chain.with_tip_offset(palm_T)
-    for p in parts[1:]:
-        if palm.link in urdf_links(p.file):
-            if p.parent_link is None:
-                raise KinematicsError(f"palm_chain: description part {p.file} has no parent_link")
-            chain = SerialChain.from_urdf(arm_urdf, spec.base_link, p.parent_link, spec.arm.joints, **mount)
-            offset = (make_transform(p.pos, p.quat)
-                      @ fixed_transform(p.file, _read(p.file).root, palm.link) @ palm_T)
-            return chain.with_tip_offset(offset)
-    raise KinematicsError(f"palm_chain: palm link {palm.link!r} is in none of the description files "
-                          f"{[str(p.file) for p in parts]}")
+    if palm.link not in model.links:
+        raise KinematicsError(f"palm_chain: palm link {palm.link!r} is in none of the description files "
+                              f"{[str(p.file) for p in spec.description]}")
+    path = model.chain(spec.flange_link, palm.link)
+    for j in path or ():
+        if j.type != "fixed":
+            raise KinematicsError(f"palm_chain: joint {j.name!r} ({j.type}) between the flange {spec.flange_link!r} "
+                                  f"and the palm link {palm.link!r} is not fixed")
+    chain = SerialChain.from_model(model, spec.base_link, palm.link, spec.arm.joints,
+                                   base_pos=spec.mount_pos, base_quat=spec.mount_quat)
+    return chain.with_tip_offset(make_transform(palm.pos, palm.quat))

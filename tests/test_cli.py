@@ -44,7 +44,7 @@ def test_robots_check_names_file_and_field_of_a_bad_yaml(tmp_path, capsys):
     from importlib.resources import files
 
     text = (files("bgr.robots") / "default.yaml").read_text()
-    bad.write_text(text.replace("v_max:", "vmax:").replace("file: default/", f"file: {files('bgr.robots')}/default/"))
+    bad.write_text(text + "hand:\n  vmax: 2.5\n")
     assert main(["robots", "check", str(bad)]) == 2
     err = capsys.readouterr().err
     assert "typo.yaml" in err and "vmax" in err

@@ -72,7 +72,7 @@ def test_shipped_student_of_a_robot_without_one_names_the_policy_and_robot(bgr, 
     other = tmp_path / "other.yaml"
     # Another hand (other servo gains): no shipped policy fits it (the same hand on any arm would find one).
     text = (robots / "default.yaml").read_text().replace("name: bgr-default", "name: other-robot")
-    other.write_text(text.replace("  kp: 3.0                    # N m/rad", "  kp: 4.0                    # N m/rad"))
+    other.write_text(text + "hand:\n  kp: 4.0                    # N m/rad\n")
     assert_user_error(bgr("eval", "--episodes", "1", "--policy", "student", "--robot", str(other)), "--policy student",
                       "other-robot")
 

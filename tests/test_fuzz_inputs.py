@@ -23,7 +23,7 @@ from hypothesis import HealthCheck, event, given, settings, strategies as st  # 
 
 from bgr.learn.checkpoint import CheckpointError  # noqa: E402
 from bgr.objects.importer import ImportOptions, ObjectImportError, import_folder  # noqa: E402
-from bgr.robot.loader import load_robot  # noqa: E402
+from bgr.robot.loader import expanded_document, load_robot  # noqa: E402
 from bgr.robot.spec import RobotSpecError  # noqa: E402
 
 settings.register_profile("ci", max_examples=60, deadline=None, derandomize=True, database=None,
@@ -33,10 +33,7 @@ settings.register_profile("long", max_examples=1500, deadline=None, derandomize=
 settings.load_profile("long" if os.environ.get("BGR_FUZZ") == "long" else "ci")
 
 DEFAULT_YAML = Path(load_robot("default").source)
-BASE_DOC = yaml.safe_load(DEFAULT_YAML.read_text())
-for _part in BASE_DOC["description"]:
-    _part["file"] = str((DEFAULT_YAML.parent / _part["file"]).resolve())
-BASE_DOC["hand"]["synergy"] = str((DEFAULT_YAML.parent / BASE_DOC["hand"]["synergy"]).resolve())
+BASE_DOC = expanded_document(DEFAULT_YAML)     # parts expanded, file paths absolute
 
 
 def _leaf_paths(x, path=()):

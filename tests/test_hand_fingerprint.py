@@ -9,18 +9,15 @@ import yaml
 
 from bgr.learn.checkpoint import CheckpointError, hand_fingerprint, load_checkpoint, robot_fingerprint
 from bgr.learn.policies import resolve_policy, shipped_policy_path
-from bgr.robot.loader import load_robot
+from bgr.robot.loader import expanded_document, load_robot
 
 DEFAULT_YAML = Path(load_robot("default").source)
 
 
 def _variant(tmp_path: Path, name: str, edit) -> Path:
     """A copy of the default robot YAML (its URDF and synergy by absolute path) changed by `edit(doc)`."""
-    doc = yaml.safe_load(DEFAULT_YAML.read_text())
+    doc = expanded_document(DEFAULT_YAML)         # parts expanded, file paths absolute
     doc["name"] = name
-    for part in doc["description"]:
-        part["file"] = str((DEFAULT_YAML.parent / part["file"]).resolve())
-    doc["hand"]["synergy"] = str((DEFAULT_YAML.parent / doc["hand"]["synergy"]).resolve())
     edit(doc)
     path = tmp_path / f"{name}.yaml"
     path.write_text(yaml.safe_dump(doc, sort_keys=False))

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import yaml
 
-from bgr.robot.loader import load_robot, packaged_robots, resolve_robot
+from bgr.robot.loader import expanded_document, load_robot, packaged_robots, resolve_robot
 from bgr.robot.spec import RobotSpec, RobotSpecError
 from bgr.robot.urdf import composed_urdf
 from bgr.robots import procedural
@@ -19,9 +19,7 @@ from bgr.robots import procedural
 ROBOTS = Path(procedural.__file__).resolve().parent
 DEFAULT_YAML = ROBOTS / "default.yaml"
 ASSETS = Path(__file__).resolve().parents[2] / "shared" / "assets"
-BASE = yaml.safe_load(DEFAULT_YAML.read_text())
-BASE["description"][0]["file"] = str(procedural.OUTPUT)      # absolute, so copies load from tmp
-BASE["hand"]["synergy"] = str(ROBOTS / BASE["hand"]["synergy"])
+BASE = expanded_document(DEFAULT_YAML)      # parts expanded, paths absolute: copies load from tmp
 
 
 def write(tmp_path: Path, doc: dict, name: str = "robot.yaml") -> Path:
@@ -74,7 +72,8 @@ def test_default_spec_types_and_values():
     assert spec.home.shape == (27,) and spec.stacked("kd").shape == (27,)
     assert spec.hand.contact_links[0] == "hx5_d20_right_base"
     assert spec.hand.contact_weights.shape == (21,)
-    assert spec.description[0].file == procedural.OUTPUT and spec.description[0].parent_link is None
+    assert spec.description[0].file == procedural.ARM_OUTPUT and spec.description[0].parent_link is None
+    assert spec.description[1].file == procedural.HAND_OUTPUT and spec.description[1].parent_link == "flange"
     with pytest.raises(ValueError):
         spec.arm.kp[0] = 1.0                                   # the spec is immutable
 
@@ -101,12 +100,10 @@ def test_per_joint_forms_agree(tmp_path):
 
 def test_yaml12_exponent_and_rpy(tmp_path):
     path = tmp_path / "e.yaml"
-    text = DEFAULT_YAML.read_text().replace("armature: 0.002", "armature: 2e-3")
-    text = text.replace("file: default/bgr_default.urdf", f"file: {procedural.OUTPUT}")
-    text = text.replace("synergy: default/", f"synergy: {ROBOTS}/default/")
-    text = text.replace("quat: [0.0, 0.7071067811865476, 0.0, 0.7071067811865476]",
-                        "rpy: [3.141592653589793, -1.5707963267948966, 0.0]")
-    path.write_text(text)
+    # The packaged parts, two hand keys overridden (a part's keys yield to the robot YAML's own).
+    path.write_text(DEFAULT_YAML.read_text() + "hand:\n  armature: 2e-3\n"
+                    "  palm: {link: hx5_d20_right_base, pos: [0.015, -0.0025, 0.0475],\n"
+                    "         rpy: [3.141592653589793, -1.5707963267948966, 0.0]}\n")
     spec = load_robot(path)
     np.testing.assert_array_equal(spec.hand.group.armature, 0.002)
     np.testing.assert_allclose(spec.hand.palm.quat, [0, 2**-0.5, 0, 2**-0.5], atol=1e-12)
@@ -196,17 +193,17 @@ def test_description_errors(tmp_path):
     expect_error(write(tmp_path, edited(description__0__parent_link="flange")), "description[0].parent_link",
                  "root")
     doc = edited()
-    doc["description"].append({"file": str(procedural.OUTPUT), "parent_link": "tool0"})
-    expect_error(write(tmp_path, doc), "description[1].parent_link", "'tool0' is not in an earlier part")
-    doc["description"][1]["parent_link"] = "flange"
+    doc["description"].append({"file": str(procedural.HAND_OUTPUT), "parent_link": "tool0"})
+    expect_error(write(tmp_path, doc), "description[2].parent_link", "'tool0' is not in an earlier part")
+    doc["description"][2]["parent_link"] = "flange"
     expect_error(write(tmp_path, doc), "description", "already used by an earlier part")
-    doc["description"][1].update(rpy=[0, 0, 0], quat=[1, 0, 0, 0])
-    expect_error(write(tmp_path, doc), "description[1].quat", "either rpy or quat")
+    doc["description"][2].update(rpy=[0, 0, 0], quat=[1, 0, 0, 0])
+    expect_error(write(tmp_path, doc), "description[2].quat", "either rpy or quat")
 
 
 def test_duplicate_key_and_bad_yaml(tmp_path):
     path = tmp_path / "dup.yaml"
-    path.write_text(DEFAULT_YAML.read_text().replace("  v_max: 2.5", "  v_max: 2.5\n  v_max: 3.0"))
+    path.write_text(DEFAULT_YAML.read_text() + "hand:\n  v_max: 2.5\n  v_max: 3.0\n")
     with pytest.raises(RobotSpecError, match=rf"{re.escape(str(path))}: not valid YAML: .*duplicate key 'v_max'"):
         load_robot(path)
     path.write_text("name: [unclosed")
@@ -289,7 +286,10 @@ def test_a_robots_urdf_is_parsed_once_for_the_loader_and_the_kinematics(monkeypa
 
     robots = Path(str(files("bgr.robots")))
     shutil.copytree(robots / "default", tmp_path / "default")      # a fresh file: not parsed in this process yet
-    shutil.copy(robots / "default.yaml", tmp_path / "default.yaml")
+    shutil.copytree(robots / "parts", tmp_path / "parts")
+    text = (robots / "default.yaml").read_text()
+    (tmp_path / "default.yaml").write_text(text.replace("part: bgr_arm", "part: parts/bgr_arm.yaml")
+                                           .replace("part: bgr_hand", "part: parts/bgr_hand.yaml"))
     parsed = []
     parse = urdf.parse_urdf
     monkeypatch.setattr(urdf, "parse_urdf", lambda path: parsed.append(str(path)) or parse(path))

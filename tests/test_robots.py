@@ -96,14 +96,19 @@ def default_joints(default):
 
 
 def test_generated_urdf_is_committed():
-    assert procedural.OUTPUT.read_text() == procedural.generate_urdf()
-    assert procedural.generate_urdf() == procedural.generate_urdf()
+    assert procedural.ARM_OUTPUT.read_text() == procedural.generate_arm_urdf()
+    assert procedural.HAND_OUTPUT.read_text() == procedural.generate_hand_urdf()
+    assert procedural.generate_hand_urdf() == procedural.generate_hand_urdf()
+
+
+def _parts_joints() -> dict[str, dict]:
+    return {**read_joints(procedural.ARM_OUTPUT), **read_joints(procedural.HAND_OUTPUT)}
 
 
 @needs_assets
 @pytest.mark.parametrize("vendor", [RIZON, HX5], ids=["rizon4", "hx5"])
 def test_default_kinematics_equal_vendor_urdfs(vendor):
-    ours = read_joints(procedural.OUTPUT)
+    ours = _parts_joints()
     theirs = read_joints(vendor)
     compared = 0
     for name, j in theirs.items():
@@ -146,7 +151,7 @@ def _capsule_end(link_el):
 
 
 def test_fingertip_geometry_reaches_fingertip_frames(default_joints):
-    links = {l.get("name"): l for l in ET.parse(procedural.OUTPUT).getroot().findall("link")}
+    links = {l.get("name"): l for l in ET.parse(procedural.HAND_OUTPUT).getroot().findall("link")}
     for k, distal in enumerate(["finger_r_link4", "finger_r_link8", "finger_r_link12", "finger_r_link16",
                                 "finger_r_link20"], start=1):
         end, radius = _capsule_end(links[distal])

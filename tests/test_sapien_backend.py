@@ -28,6 +28,8 @@ from bgr.backends.sapien.friction import (  # noqa: E402
 from bgr.backends.sapien.notes import SapienFidelityWarning  # noqa: E402
 from bgr.backends.sapien.selfcollision import excluded_pairs, ignore_cliques, ignore_masks  # noqa: E402
 from bgr.backends.sapien.servo import ServoGains, servo_step, servo_torque  # noqa: E402
+from bgr.robot.loader import load_robot  # noqa: E402
+from bgr.robot.urdf import composed_urdf  # noqa: E402
 from bgr.backends.sapien.shapes import ELLIPSOID_RINGS  # noqa: E402
 from bgr.objects.mesh import ellipsoid_points  # noqa: E402
 from bgr.control.pd import pd_torque  # noqa: E402
@@ -125,7 +127,7 @@ def _tree(urdf: Path):
 
 
 def test_self_collision_groups_are_mujocos_exclusions():
-    urdf = Path(__file__).resolve().parents[1] / "robots" / "default" / "bgr_default.urdf"
+    urdf = composed_urdf(load_robot("default"))      # the default arm and hand parts, composed
     names, parent, fixed = _tree(urdf)
     masks = ignore_masks(parent, fixed)
     filtered = set()

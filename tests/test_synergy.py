@@ -10,7 +10,7 @@ from scipy.linalg import subspace_angles
 from bgr.cli import main
 from bgr.control.synergy import SynergyBasis, choose_rank, fit_pca, project
 from bgr.postures import PostureFileError, load_postures
-from bgr.robot.loader import load_robot
+from bgr.robot.loader import expanded_document, load_robot
 from bgr.robot.urdf import read_urdf
 
 ROBOTS = Path(__file__).resolve().parents[1] / "robots"
@@ -73,8 +73,7 @@ def random_postures(M, seed=0):
 
 def robot_copy(tmp_path: Path, synergy: str | None) -> Path:
     """The default robot YAML in tmp_path (absolute URDF path), hand.synergy replaced."""
-    doc = yaml.safe_load((ROBOTS / "default.yaml").read_text())
-    doc["description"][0]["file"] = str(ROBOTS / "default" / "bgr_default.urdf")
+    doc = expanded_document(ROBOTS / "default.yaml")     # parts expanded, file paths absolute
     doc["hand"]["synergy"] = synergy
     path = tmp_path / "myrobot.yaml"
     path.write_text(yaml.safe_dump(doc, sort_keys=False))
@@ -168,7 +167,7 @@ def test_malformed_posture_files_name_the_file_and_field(tmp_path, capsys):
 
 
 def test_shipped_postures_lie_within_the_urdf_limits():
-    model = read_urdf(ROBOTS / "default" / "bgr_default.urdf")      # the URDF itself, not the spec
+    model = read_urdf(ROBOTS / "default" / "bgr_hand.urdf")      # the URDF itself, not the spec
     doc = yaml.safe_load((ROBOTS / "default" / "postures.yaml").read_text())
     assert doc["joints"] == list(HAND.joints)
     Q = np.array(list(doc["postures"].values()))

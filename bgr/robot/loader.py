@@ -33,7 +33,7 @@ from bgr.robot.urdf import (
     UrdfModel,
     composed_model,
     matrix_to_quat,
-    read_urdf,
+    part_model,
 )
 
 PACKAGE = "bgr.robots"
@@ -42,9 +42,14 @@ ASSET_ENV = "BGR_ASSET_DIR"
 LIMIT_TOL = 1e-9           # rad; home / pre-grasp may sit on a limit
 
 # field -> required?
-_TOP = {"name": True, "description": True, "mount": False, "arm": True, "hand": True, "limits": False,
+_TOP = {"name": True, "description": True, "mount": False, "arm": False, "hand": False, "limits": False,
         "collision_exclude": False}
-_PART = {"file": True, "parent_link": False, "pos": False, "rpy": False, "quat": False}
+_ENTRY = {"file": False, "part": False, "parent_link": False, "pos": False, "rpy": False, "quat": False,
+          "drop": False}
+# A part YAML: one description file with the arm and/or hand section it brings (robots/parts/*.yaml).
+_PART_YAML = {"name": True, "file": True, "drop": False, "arm": False, "hand": False, "collision_exclude": False}
+PARTS = "parts"            # packaged part YAMLs: bgr.robots/parts/<name>.yaml
+DESCRIPTION_SUFFIXES = (".urdf", ".xacro")
 _POSE = {"pos": False, "rpy": False, "quat": False}
 _PALM = {"link": True, "pos": False, "rpy": False, "quat": False}
 _GAINS = {"kp": True, "kd": True, "effort": False, "armature": False, "damping": False}
@@ -107,6 +112,12 @@ def resolve_robot(path_or_name: str | os.PathLike) -> Path:
     raise RobotSpecError(f"{text}: robot YAML file not found")
 
 
+def packaged_parts() -> tuple[str, ...]:
+    """Names of the part YAMLs shipped in bgr.robots/parts (usable as `part: NAME` in a description)."""
+    root = resources.files(PACKAGE) / PARTS
+    return tuple(sorted(p.name[: -len(".yaml")] for p in root.iterdir() if p.name.endswith(".yaml")))
+
+
 # ----------------------------------------------------------------------------- field readers
 
 
@@ -117,9 +128,19 @@ class _Reader:
         self.file = file
         self.asset_dir = asset_dir
         self.asset_origin = asset_origin
+        self.origins: dict[str, Path] = {}     # "hand.kp" -> the part YAML that gave it (default: self.file)
+
+    def origin(self, field: str) -> Path:
+        """The file a field was read from: a part YAML for the arm/hand keys it gave, else the robot YAML."""
+        head = ".".join(re.split(r"[.\[]", field)[:2])
+        return self.origins.get(head, self.file)
 
     def error(self, field: str, message: str) -> RobotSpecError:
-        return RobotSpecError(f"{self.file}: field '{field}': {message}")
+        return RobotSpecError(f"{self.origin(field)}: field '{field}': {message}")
+
+    def within(self, file: Path) -> "_Reader":
+        """A reader for another YAML (a part), same asset directory."""
+        return _Reader(file, self.asset_dir, self.asset_origin)
 
     def mapping(self, value: Any, field: str, schema: dict[str, bool]) -> dict:
         if not isinstance(value, dict):
@@ -192,7 +213,7 @@ class _Reader:
         else:
             path = Path(text).expanduser()
             if not path.is_absolute():
-                path = self.file.parent / path
+                path = self.origin(field).parent / path
         if not path.is_file():
             raise self.error(field, f"file not found: {path}")
         return path.resolve()
@@ -253,19 +274,15 @@ def load_robot(path_or_name: str | os.PathLike, asset_dir: str | os.PathLike | N
     else:
         adir, origin = None, ""
     r = _Reader(file, adir.resolve() if adir is not None else None, origin)
-    try:
-        doc = yaml.load(file.read_text(), Loader=_StrictLoader)
-    except yaml.YAMLError as e:
-        raise RobotSpecError(f"{file}: not valid YAML: {e}") from None
-    top = r.mapping(doc, "", _TOP)
+    top = r.mapping(_read_yaml(file), "", _TOP)
     name = r.string(top["name"], "name")
 
-    parts, model = _read_description(r, top["description"])
+    parts, model, sections = _read_description(r, top["description"])
     mount = top.get("mount")
     mount_pos, mount_quat = r.pose(r.mapping({} if mount is None else mount, "mount", _POSE), "mount")
 
-    arm_raw = r.mapping(top["arm"], "arm", _ARM)
-    hand_raw = r.mapping(top["hand"], "hand", _HAND)
+    arm_raw = r.mapping(_section(r, "arm", top, sections), "arm", _ARM)
+    hand_raw = r.mapping(_section(r, "hand", top, sections), "hand", _HAND)
     arm_joints = _group_joints(r, arm_raw["joints"], "arm.joints", model)
     hand_joints = _group_joints(r, hand_raw["joints"], "hand.joints", model)
     for i, j in enumerate(hand_joints):
@@ -282,7 +299,8 @@ def load_robot(path_or_name: str | os.PathLike, asset_dir: str | os.PathLike | N
         if j not in arm_joints and j not in hand_joints:
             group = "arm" if j in on_chain else "hand"
             raise r.error(f"{group}.joints", f"URDF joint {j!r} ({model.joints[j].type}) is in neither "
-                                             "arm.joints nor hand.joints; every moving joint must be actuated")
+                                             "arm.joints nor hand.joints; every moving joint must be actuated, "
+                                             "or left out of the robot with `drop` on its description part")
     for i, j in enumerate(arm_joints):
         if j not in on_chain:
             raise r.error(f"arm.joints[{i}]", f"joint {j!r} is not on the chain from {base!r} to {flange!r} "
@@ -328,7 +346,7 @@ def load_robot(path_or_name: str | os.PathLike, asset_dir: str | os.PathLike | N
         close=close,
         synergy=synergy_basis,
     )
-    exclude = _read_exclude(r, top.get("collision_exclude") or [], model)
+    exclude = sections["collision_exclude"] + _read_exclude(r, top.get("collision_exclude") or [], model)
     motion = _read_motion_limits(r, arm_raw, arm_joints, model)
     return RobotSpec(name=name, source=file, description=parts, arm=arm, hand=hand, arm_home=arm_home,
                      base_link=base, flange_link=flange, mount_pos=mount_pos, mount_quat=mount_quat,
@@ -374,21 +392,96 @@ def _read_exclude(r: _Reader, value: Any, model: UrdfModel) -> tuple[tuple[str, 
     return tuple(pairs)
 
 
-def _read_description(r: _Reader, value: Any) -> tuple[tuple[DescriptionPart, ...], UrdfModel]:
+def _read_yaml(file: Path) -> Any:
+    try:
+        return yaml.load(file.read_text(), Loader=_StrictLoader)
+    except yaml.YAMLError as e:
+        raise RobotSpecError(f"{file}: not valid YAML: {e}") from None
+
+
+def _section(r: _Reader, key: str, top: dict, sections: dict) -> dict:
+    """The robot's `arm` or `hand` mapping: the parts' keys, each overridden by the robot YAML's own.
+
+    Every key remembers the file it came from (`r.origins`), so errors and relative paths name that file.
+    """
+    own = top.get(key)
+    given = sections[key]
+    if own is None and not given:
+        raise r.error(key, "required field is missing (give it here, or a description part that brings it)")
+    merged = {}
+    for part_file, raw in given:
+        for k, v in raw.items():
+            merged[k] = v
+            r.origins[f"{key}.{k}"] = part_file
+    if own is not None:
+        if not isinstance(own, dict):
+            raise r.error(key, f"expected a mapping, got {_kind(own)}")
+        for k, v in own.items():
+            merged[k] = v
+            r.origins.pop(f"{key}.{k}", None)
+    return merged
+
+
+def _resolve_part(r: _Reader, value: Any, field: str) -> Path:
+    """A part YAML: a bare name is the packaged bgr.robots/parts/NAME.yaml, else a path like a description file."""
+    text = r.string(value, field)
+    if re.fullmatch(r"[A-Za-z0-9_][A-Za-z0-9_.-]*", text) and not text.endswith((".yaml", ".yml")):
+        res = resources.files(PACKAGE) / PARTS / f"{text}.yaml"
+        if res.is_file() and isinstance(res, Path):
+            return res.resolve()
+        raise r.error(field, f"no packaged part {text!r} (packaged: {', '.join(packaged_parts())}); "
+                             "give a part YAML path")
+    return r.file_path(text, field)
+
+
+def _description_file(r: _Reader, value: Any, field: str) -> Path:
+    file = r.file_path(value, field)
+    if not file.name.lower().endswith(DESCRIPTION_SUFFIXES):
+        raise r.error(field, f"expected a .urdf or .xacro file, got {file.name!r}")
+    return file
+
+
+def _read_part_yaml(r: _Reader, path: Path, field: str) -> tuple[Path, tuple[str, ...], dict, list]:
+    """(description file, drop, {"arm"/"hand": raw mapping}, collision_exclude pairs) of a part YAML."""
+    pr = r.within(path)
+    doc = pr.mapping(_read_yaml(path), "", _PART_YAML)
+    pr.string(doc["name"], "name")
+    file = _description_file(pr, doc["file"], "file")
+    drop = pr.names(doc["drop"], "drop") if doc.get("drop") is not None else ()
+    sections = {}
+    for key in ("arm", "hand"):
+        if doc.get(key) is not None:
+            if not isinstance(doc[key], dict):
+                raise pr.error(key, f"expected a mapping, got {_kind(doc[key])}")
+            sections[key] = dict(doc[key])
+    return file, drop, sections, doc.get("collision_exclude") or []
+
+
+def _read_description(r: _Reader, value: Any) -> tuple[tuple[DescriptionPart, ...], UrdfModel, dict]:
+    """Description parts, their composed model, and what part YAMLs bring: arm/hand sections, exclusions."""
     if not isinstance(value, list) or not value:
         raise r.error("description", f"expected a non-empty list of parts, got {_kind(value)}")
     parts: list[DescriptionPart] = []
     links: set[str] = set()
+    sections: dict[str, Any] = {"arm": [], "hand": []}
+    excludes: list[tuple[Path, list]] = []
     for k, raw in enumerate(value):
         field = f"description[{k}]"
-        raw = r.mapping(raw, field, _PART)
-        file = r.file_path(raw["file"], f"{field}.file")
-        if file.suffix.lower() != ".urdf":
-            raise r.error(f"{field}.file", f"expected a .urdf file, got {file.name!r}")
-        try:
-            part_model = read_urdf(file)
-        except RobotSpecError as e:
-            raise r.error(f"{field}.file", str(e)) from None
+        raw = r.mapping(raw, field, _ENTRY)
+        if ("file" in raw) == ("part" in raw):
+            raise r.error(field, "give exactly one of 'file' (a URDF or .xacro) and 'part' (a part YAML)")
+        drop = r.names(raw["drop"], f"{field}.drop") if raw.get("drop") is not None else ()
+        part_yaml = None
+        if "part" in raw:
+            part_yaml = _resolve_part(r, raw["part"], f"{field}.part")
+            file, part_drop, brought, exclude = _read_part_yaml(r, part_yaml, f"{field}.part")
+            drop = part_drop + tuple(d for d in drop if d not in part_drop)
+            for key, section in brought.items():
+                sections[key].append((part_yaml, section))
+            excludes.append((part_yaml, exclude))
+        else:
+            file = _description_file(r, raw["file"], f"{field}.file")
+        where = f"{field}.part" if part_yaml is not None else f"{field}.file"
         if k == 0:
             for key in ("parent_link", "pos", "rpy", "quat"):
                 if key in raw:
@@ -399,13 +492,22 @@ def _read_description(r: _Reader, value: Any) -> tuple[tuple[DescriptionPart, ..
             if parent not in links:
                 raise r.error(f"{field}.parent_link", f"link {parent!r} is not in an earlier part")
         pos, quat = r.pose(raw, field)
-        parts.append(DescriptionPart(file, parent, pos, quat))
-        links |= set(part_model.links)
+        part = DescriptionPart(file, parent, pos, quat, drop=drop, part=part_yaml)
+        try:
+            part_links = part_model(part).links
+        except RobotSpecError as e:
+            raise r.error(f"{field}.drop" if drop and "drop" in str(e) else where, str(e)) from None
+        parts.append(part)
+        links |= set(part_links)
     try:
         model = composed_model(parts)
     except RobotSpecError as e:
         raise r.error("description", str(e)) from None
-    return tuple(parts), model
+    pairs: tuple[tuple[str, str], ...] = ()
+    for part_yaml, exclude in excludes:
+        pairs += _read_exclude(r.within(part_yaml), exclude, model)
+    sections["collision_exclude"] = pairs
+    return tuple(parts), model, sections
 
 
 def _group_joints(r: _Reader, value: Any, field: str, model: UrdfModel) -> tuple[str, ...]:
@@ -503,3 +605,49 @@ def _read_synergy(r: _Reader, value: Any, group: JointGroupSpec) -> tuple[Path, 
         raise r.error("hand.synergy", f"{path.name} was fitted for joints {list(basis.joints)}; "
                                       f"expected hand.joints {list(group.joints)}")
     return path, basis
+
+
+def expanded_document(path_or_name: str | os.PathLike, asset_dir: str | os.PathLike | None = None) -> dict:
+    """A robot YAML as one self-contained document: parts replaced by their files (absolute paths, drops
+    merged), the parts' arm/hand keys merged under the YAML's own, relative file paths made absolute.
+
+    Loading it (written anywhere) gives the same robot; tests and tools edit it as a plain mapping.
+    """
+    load_robot(path_or_name, asset_dir=asset_dir)                 # validates; errors name the original files
+    file = resolve_robot(path_or_name)
+    doc = _read_yaml(file)
+    r = _Reader(file, None, "")
+    parts, merged = [], {"arm": {}, "hand": {}}
+    excludes = []
+    for raw in doc["description"]:
+        entry = {k: v for k, v in raw.items() if k not in ("part", "file")}
+        if "part" in raw:
+            part_yaml = _resolve_part(r, raw["part"], "description.part")
+            pdoc = _read_yaml(part_yaml)
+            entry = {"file": _absolute(pdoc["file"], part_yaml), **entry}
+            drop = list(pdoc.get("drop") or []) + [d for d in (raw.get("drop") or []) if d not in (pdoc.get("drop") or [])]
+            if drop:
+                entry["drop"] = drop
+            for key in ("arm", "hand"):
+                for k, v in (pdoc.get(key) or {}).items():
+                    merged[key][k] = _absolute(v, part_yaml) if k == "synergy" else v
+            excludes += pdoc.get("collision_exclude") or []
+        else:
+            entry = {"file": _absolute(raw["file"], file), **entry}
+        parts.append(entry)
+    out = dict(doc)
+    out["description"] = parts
+    for key in ("arm", "hand"):
+        own = {k: (_absolute(v, file) if k == "synergy" else v) for k, v in (doc.get(key) or {}).items()}
+        out[key] = {**merged[key], **own}
+    if excludes or doc.get("collision_exclude"):
+        out["collision_exclude"] = excludes + list(doc.get("collision_exclude") or [])
+    return out
+
+
+def _absolute(value: Any, relative_to: Path) -> Any:
+    """A file path of a YAML made absolute against that YAML's folder (asset:// and None kept)."""
+    if not isinstance(value, str) or value.startswith(ASSET_SCHEME):
+        return value
+    path = Path(value).expanduser()
+    return str(path if path.is_absolute() else (relative_to.parent / path).resolve())

@@ -33,12 +33,18 @@ class FrameSpec:
 
 @dataclass(frozen=True)
 class DescriptionPart:
-    """One URDF (or MJCF, MuJoCo only) file; every part after the first is fixed to `parent_link`."""
+    """One URDF (or .xacro) file; every part after the first is fixed to `parent_link` at pos/quat.
+
+    `drop`: links of the file left out, each with everything below it (a gripper), and joints left out
+    with their child link's subtree. `part`: the part YAML it came from (None for a bare file).
+    """
 
     file: Path
     parent_link: str | None = None
     pos: tuple[float, float, float] = (0.0, 0.0, 0.0)
     quat: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
+    drop: tuple[str, ...] = ()
+    part: Path | None = None
 
 
 @dataclass(frozen=True)

@@ -9,6 +9,7 @@ damping into the joints, gives frame-only links a tiny inertial (PyBullet gives 
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import math
 import os
@@ -277,32 +278,119 @@ def model_from_element(robot: ET.Element, source: str) -> UrdfModel:
 
 
 def parse_urdf(path: str | os.PathLike) -> ET.Element:
-    """The <robot> element of a URDF file; RobotSpecError naming the file if it cannot be read."""
+    """The <robot> element of a URDF (or .xacro) file; RobotSpecError naming the file if it cannot be read."""
     path = Path(path)
     if not path.is_file():
         raise RobotSpecError(f"{path}: URDF file not found")
+    if is_xacro(path):
+        return ET.fromstring(compile_xacro(path))
     try:
         return ET.parse(path).getroot()
     except ET.ParseError as e:
         raise RobotSpecError(f"{path}: not valid XML ({e})") from None
 
 
-# Parsed models by (path as given, mtime, size): the loader's parse of a description file is the one the
-# kinematics (bgr.kinematics.palm_chain, SerialChain.from_urdf) and the engines read again.
+def is_xacro(path: str | os.PathLike) -> bool:
+    """Whether a description file is xacro (`.xacro`, `.urdf.xacro`): compiled to URDF before reading."""
+    return Path(path).name.lower().endswith(".xacro")
+
+
+def compile_xacro(path: Path) -> str:
+    """URDF text of a .xacro file, compiled with the optional `xacrodoc` package (package:// paths kept)."""
+    try:
+        from xacrodoc import XacroDoc  # optional: pip install 'bgr[xacro]'
+    except ImportError:
+        raise RobotSpecError(f"{path}: a .xacro description needs the Python package 'xacrodoc', which is not "
+                             "installed (pip install 'bgr[xacro]'), or give a compiled .urdf") from None
+    try:
+        doc = XacroDoc.from_file(str(path), resolve_packages=False)
+        return doc.to_urdf_string(pretty=False)
+    except Exception as e:     # xacro raises its own XacroException, ValueError, OSError, ...
+        raise RobotSpecError(f"{path}: xacro could not compile it ({type(e).__name__}: {e})") from None
+
+
+# Parsed files by (path as given, mtime, size): the loader's parse of a description file is the one the
+# kinematics (bgr.kinematics.palm_chain) and the composition read again.
+_ELEMENTS: dict[tuple[str, int, int], ET.Element] = {}
 _MODELS: dict[tuple[str, int, int], UrdfModel] = {}
+
+
+def _file_key(path: str | os.PathLike) -> tuple[str, int, int] | None:
+    try:
+        stat = Path(path).stat()
+    except OSError:
+        return None
+    return str(path), stat.st_mtime_ns, stat.st_size
+
+
+def read_element(path: str | os.PathLike) -> ET.Element:
+    """A fresh copy of the <robot> element of a description file, parsed once per version of the file."""
+    key = _file_key(path)
+    if key is None:
+        return parse_urdf(path)                                  # names the missing file
+    if key not in _ELEMENTS:
+        _ELEMENTS[key] = parse_urdf(path)
+    return copy.deepcopy(_ELEMENTS[key])
 
 
 def read_urdf(path: str | os.PathLike) -> UrdfModel:
     """Read one URDF file into a `UrdfModel`, parsed once per version of the file (models are read-only)."""
-    source = str(path)
-    try:
-        stat = Path(path).stat()
-    except OSError:
-        return model_from_element(parse_urdf(path), source)      # parse_urdf names the missing file
-    key = (source, stat.st_mtime_ns, stat.st_size)
+    key = _file_key(path)
+    if key is None:
+        return model_from_element(parse_urdf(path), str(path))
     if key not in _MODELS:
-        _MODELS[key] = model_from_element(parse_urdf(path), source)
+        _MODELS[key] = model_from_element(read_element(path), str(path))
     return _MODELS[key]
+
+
+def drop_subtrees(robot: ET.Element, names: Sequence[str], source: str) -> set[str]:
+    """Remove named links (each with everything below it) and named joints (with their child's subtree), in place.
+
+    Returns the removed link names. A name that is neither a link nor a joint, or the root link, is an error.
+    """
+    model = model_from_element(robot, source)
+    doomed: set[str] = set()
+    for name in names:
+        if name in model.links:
+            if name == model.root:
+                raise RobotSpecError(f"{source}: drop: {name!r} is the root link; it cannot be dropped")
+            top = name
+        elif name in model.joints:
+            top = model.joints[name].child
+        else:
+            raise RobotSpecError(f"{source}: drop: {name!r} is neither a link nor a joint of the file "
+                                 f"(links: {', '.join(model.links)})")
+        doomed |= {top} | model.descendants(top)
+    for el in list(robot):
+        if el.tag == "link" and el.get("name") in doomed:
+            robot.remove(el)
+        elif el.tag == "joint" and el.find("child") is not None and el.find("child").get("link") in doomed:
+            robot.remove(el)
+        elif el.tag in ("transmission", "gazebo") and _mentions(el, doomed, model):
+            robot.remove(el)
+    return doomed
+
+
+def _mentions(el: ET.Element, links: set[str], model: UrdfModel) -> bool:
+    """Whether a <transmission>/<gazebo> element refers to a removed link or a joint into one."""
+    joints = {n for n, j in model.joints.items() if j.child in links}
+    refs = {el.get("reference", "")} | {j.get("name", "") for j in el.iter("joint")}
+    return bool(refs & (links | joints))
+
+
+def part_element(part: DescriptionPart) -> ET.Element:
+    """The <robot> element of one description part, its `drop` applied."""
+    el = read_element(part.file)
+    if part.drop:
+        drop_subtrees(el, part.drop, str(part.file))
+    return el
+
+
+def part_model(part: DescriptionPart) -> UrdfModel:
+    """The `UrdfModel` of one description part, its `drop` applied."""
+    if not part.drop:
+        return read_urdf(part.file)
+    return model_from_element(part_element(part), f"{part.file} (dropped: {', '.join(part.drop)})")
 
 
 # ----------------------------------------------------------------------------- composition
@@ -336,14 +424,20 @@ def _resolve_mesh(filename: str, urdf: Path, where: str) -> Path:
 
 
 def compose_element(parts: Sequence[DescriptionPart], name: str = "robot") -> ET.Element:
-    """One <robot> element from the parts: meshes absolute, parts after the first fixed to parent_link."""
+    """One <robot> element from the parts: meshes absolute, parts after the first fixed to parent_link.
+
+    Written in one canonical order whatever the parts' own: every material, then every link (part by
+    part), then every joint (part by part, each part's attachment joint before its own joints), then
+    anything else. One URDF cut into parts therefore composes to the same file as before the cut.
+    """
     robot = ET.Element("robot", {"name": name})
     link_names: set[str] = set()
     joint_names: set[str] = set()
     materials: dict[str, bytes] = {}
+    buckets: dict[str, list[ET.Element]] = {"material": [], "link": [], "joint": [], "other": []}
     for k, part in enumerate(parts):
         path = Path(part.file)
-        el = parse_urdf(path)
+        el = part_element(part)
         model = model_from_element(el, str(path))      # validates the part on its own
         clash = link_names & set(model.links)
         if clash:
@@ -356,6 +450,21 @@ def compose_element(parts: Sequence[DescriptionPart], name: str = "robot") -> ET
             if not fn:
                 raise RobotSpecError(f"{path}: a <mesh> has no filename")
             mesh.set("filename", str(_resolve_mesh(fn, path, str(path))))
+        if k > 0:
+            if part.parent_link is None:
+                raise RobotSpecError(f"{path}: description part {k} needs a parent_link")
+            if part.parent_link not in link_names:
+                raise RobotSpecError(f"{path}: parent_link {part.parent_link!r} is not a link of an earlier part")
+            jname = f"{part.parent_link}_to_{model.root}"
+            if jname in joint_names or jname in model.joints:
+                raise RobotSpecError(f"{path}: attachment joint name {jname!r} is already used")
+            joint = ET.Element("joint", {"name": jname, "type": "fixed"})
+            ET.SubElement(joint, "parent", {"link": part.parent_link})
+            ET.SubElement(joint, "child", {"link": model.root})
+            rpy = matrix_to_rpy(quat_to_matrix(part.quat))
+            ET.SubElement(joint, "origin", {"xyz": _fmt(part.pos), "rpy": _fmt(rpy)})
+            buckets["joint"].append(joint)
+            joint_names.add(jname)
         for child in el:
             if child.tag == "material":
                 key = child.get("name", "")
@@ -365,23 +474,11 @@ def compose_element(parts: Sequence[DescriptionPart], name: str = "robot") -> ET
                         raise RobotSpecError(f"{path}: material {key!r} differs from an earlier part's")
                     continue
                 materials[key] = body
-            robot.append(child)
-        if k > 0:
-            if part.parent_link is None:
-                raise RobotSpecError(f"{path}: description part {k} needs a parent_link")
-            if part.parent_link not in link_names:
-                raise RobotSpecError(f"{path}: parent_link {part.parent_link!r} is not a link of an earlier part")
-            jname = f"{part.parent_link}_to_{model.root}"
-            if jname in joint_names or jname in model.joints:
-                raise RobotSpecError(f"{path}: attachment joint name {jname!r} is already used")
-            joint = ET.SubElement(robot, "joint", {"name": jname, "type": "fixed"})
-            ET.SubElement(joint, "parent", {"link": part.parent_link})
-            ET.SubElement(joint, "child", {"link": model.root})
-            rpy = matrix_to_rpy(quat_to_matrix(part.quat))
-            ET.SubElement(joint, "origin", {"xyz": _fmt(part.pos), "rpy": _fmt(rpy)})
-            joint_names.add(jname)
+            buckets[child.tag if child.tag in buckets else "other"].append(child)
         link_names |= set(model.links)
         joint_names |= set(model.joints)
+    for tag in ("material", "link", "joint", "other"):
+        robot.extend(buckets[tag])
     return robot
 
 
