@@ -38,6 +38,15 @@ class Contacts:
     link: np.ndarray        # (M,) index into HandSpec.contact_links
 
 
+@dataclass(frozen=True)
+class SelfContact:
+    """Two robot links touching or overlapping: `distance` < 0 is the penetration depth (m)."""
+
+    link_a: str
+    link_b: str
+    distance: float
+
+
 class Backend(ABC):
     """N independent worlds of `scene`, stepped together."""
 
@@ -115,6 +124,11 @@ class Backend(ABC):
     @abstractmethod
     def contacts(self, env_id: int) -> Contacts:
         """Every hand-object contact of one world, for grasp-quality metrics."""
+
+    def self_contacts(self, env_id: int) -> tuple[SelfContact, ...]:
+        """Contacts between two robot links of world `env_id` at its current state, as the engine's own
+        collision detection finds them with the robot's filters (welds, parent-child, collision_exclude)."""
+        raise NotImplementedError(f"the {self.name} backend does not report self-contacts")
 
     @abstractmethod
     def faults(self) -> np.ndarray:

@@ -19,7 +19,7 @@ import mujoco
 import mujoco.batch as mjb
 import numpy as np
 
-from bgr.backends.base import Backend, Contacts
+from bgr.backends.base import Backend, Contacts, SelfContact
 from bgr.backends.inputs import (
     float_rows, joint_commands, object_choice, object_frictions, object_masses, object_poses, obstacle_poses, servo_gains,
     world_ids,
@@ -280,6 +280,20 @@ class MujocoBackend(Backend):
         if not pts:
             return Contacts(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0, dtype=np.int64))
         return Contacts(np.array(pts), np.array(nrm), np.array(frc), np.array(lnk, dtype=np.int64))
+
+    def self_contacts(self, env_id: int) -> tuple[SelfContact, ...]:
+        i = int(world_ids(env_id, self.num_envs)[0])
+        m = self.models[i]
+        d = self._batch.get_data(i)
+        mujoco.mj_forward(m, d)
+        robot = set(self.layout.robot_bodies.tolist())
+        out = []
+        for c in range(d.ncon):
+            con = d.contact[c]
+            b1, b2 = int(m.geom_bodyid[con.geom1]), int(m.geom_bodyid[con.geom2])
+            if b1 in robot and b2 in robot and con.dist < 0:
+                out.append(SelfContact(m.body(b1).name, m.body(b2).name, float(con.dist)))
+        return tuple(out)
 
     def faults(self) -> np.ndarray:
         return self._fault.copy()

@@ -210,6 +210,17 @@ class PybulletBackend(Backend):
                 return self._pool.call("contacts", {i - 1: (w - start,)})[i - 1]
         raise AssertionError("unreachable")
 
+    def self_contacts(self, env_id: int):
+        w = int(env_id)
+        if not 0 <= w < self.num_envs:
+            raise IndexError(f"self_contacts: env_id {env_id} not in [0, {self.num_envs})")
+        for i, (start, stop) in enumerate(self._blocks):
+            if start <= w < stop:
+                if i == 0:
+                    return self._group.self_contacts(w - start)
+                return self._pool.call("self_contacts", {i - 1: (w - start,)})[i - 1]
+        raise AssertionError("unreachable")
+
     def faults(self) -> np.ndarray:
         return self.state.faults.copy()
 

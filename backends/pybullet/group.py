@@ -299,6 +299,9 @@ class WorldGroup:
     def contacts(self, w: int) -> Contacts:
         return self.worlds[w].contacts()
 
+    def self_contacts(self, w: int):
+        return self.worlds[w].self_contacts()
+
     def close(self) -> None:
         for world in self.worlds:
             world.close()

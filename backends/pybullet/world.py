@@ -13,7 +13,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 import pybullet as p
 
-from bgr.backends.base import Contacts
+from bgr.backends.base import Contacts, SelfContact
 from bgr.backends.pybullet import params
 from bgr.backends.pybullet.selfcollision import excluded_pairs
 from bgr.backends.pybullet.shapes import (
@@ -358,6 +358,16 @@ class World:
         n /= np.linalg.norm(n, axis=1, keepdims=True)
         return Contacts(points=(a + b) / 2.0, normals=n, forces=np.array([max(cp[9], 0.0) for cp in pts]),
                         link=np.array([m[cp[3]] for cp in pts], dtype=int))
+
+    def self_contacts(self) -> tuple[SelfContact, ...]:
+        """Robot-robot contact points with negative distance, after a fresh collision pass (no step)."""
+        if self.robot < 0:
+            return ()
+        p.performCollisionDetection(physicsClientId=self.client)
+        name = {i: n for n, i in self.layout.links.items()}
+        return tuple(SelfContact(name[cp[3]], name[cp[4]], float(cp[8]))
+                     for cp in p.getContactPoints(self.robot, self.robot, physicsClientId=self.client)
+                     if cp[8] < 0 and cp[3] < cp[4])
 
     def close(self) -> None:
         if self.client >= 0:

@@ -142,6 +142,13 @@ class SapienBackend(Backend):
         args[s] = (int(i - self._pool.starts[s]),)
         return self._pool.call("contacts", args)[s]
 
+    def self_contacts(self, env_id: int):
+        (i,) = world_ids([env_id], self.num_envs)
+        s = int(np.searchsorted(self._pool.starts, i, side="right") - 1)
+        args = [None] * self.num_shards
+        args[s] = (int(i - self._pool.starts[s]),)
+        return self._pool.call("self_contacts", args)[s]
+
     def faults(self) -> np.ndarray:
         return self._faults.copy()
 

@@ -71,6 +71,9 @@ class WorldShard:
     def contacts(self, local: int) -> Contacts:
         return self.worlds[local].contacts()
 
+    def self_contacts(self, local: int):
+        return self.worlds[local].self_contacts()
+
     def object_mass(self) -> np.ndarray:
         return np.array([w.object_mass() for w in self.worlds])
 

@@ -17,7 +17,7 @@ import numpy as np
 import sapien
 from sapien import physx
 
-from bgr.backends.base import Contacts
+from bgr.backends.base import Contacts, SelfContact
 from bgr.backends.sapien.friction import pair_friction, physx_frictions
 from bgr.backends.sapien.selfcollision import ignore_masks
 from bgr.backends.sapien.servo import ServoGains, servo_step
@@ -448,6 +448,25 @@ class SapienWorld:
             for p in c.points:
                 n = np.asarray(p.normal, dtype=np.float64)
                 yield link, p.position, sign * n, abs(float(np.dot(p.impulse, n))) / dt, p.separation
+
+    def self_contacts(self) -> tuple[SelfContact, ...]:
+        """Robot-robot contact points that penetrate. PhysX reports contacts from a step only: one step
+        holding the current joints, then the state is put back."""
+        if self.art is None:
+            return ()
+        q, qd = self.joint_state()
+        pose, vel = self.object_state()
+        self.step(np.repeat(q[None], 1, axis=0), np.zeros((1, self.nq)))
+        names = {link: name for name, link in self.links.items()}
+        out = []
+        for c in self.system.get_contacts():
+            b0, b1 = c.bodies
+            if b0 in names and b1 in names:
+                depth = min((float(p.separation) for p in c.points), default=0.0)
+                if depth < 0:
+                    out.append(SelfContact(names[b0], names[b1], depth))
+        self.reset(q, pose, qd, vel)
+        return tuple(out)
 
     def contact_flags(self) -> np.ndarray:
         flags = np.zeros(len(self.contact_index), dtype=bool)
