@@ -36,14 +36,20 @@ def with_arm_home(text: str, q: np.ndarray, source: str = "robot YAML") -> str:
         home = next(((k, v) for k, v in arm.value if k.value == "home"), None)
         if home is not None:
             start, end = home[0].start_mark.index, home[1].end_mark.index
-            out = text[:start] + f"home: {value}" + text[end:]
+            span = text[start:end]
+            trailing = span[len(span.rstrip()):]           # a block list ends after its newline
+            out = text[:start] + f"home: {value}" + trailing + text[end:]
         else:
             first = arm.value[0][0]
             indent = " " * first.start_mark.column
             line_start = text.rfind("\n", 0, first.start_mark.index) + 1
             out = text[:line_start] + f"{indent}home: {value}\n" + text[line_start:]
-    doc = yaml.safe_load(out)
-    if not np.allclose(doc["arm"]["home"], np.round(q, 4)):
+    try:
+        doc = yaml.safe_load(out)
+        ok = np.allclose(doc["arm"]["home"], np.round(q, 4))
+    except (yaml.YAMLError, KeyError, TypeError, ValueError):
+        ok = False
+    if not ok:
         raise RobotSpecError(f"{source}: could not write arm.home into the file's text")
     return out
 
