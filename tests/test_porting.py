@@ -33,6 +33,19 @@ needs_panda = pytest.mark.skipif(PANDA is None or not PANDA.is_file(),
                                  reason="pybullet_data (the Franka Panda URDF) is not installed")
 
 
+def mujoco_at(spec, q):
+    """MuJoCo's model and data of the composed URDF (one body per link) at joint positions q."""
+    mujoco = pytest.importorskip("mujoco")
+    s = mujoco.MjSpec.from_file(str(composed_urdf(spec)))
+    s.compiler.fusestatic = False
+    m = s.compile()
+    d = mujoco.MjData(m)
+    for name, v in zip(spec.joint_names, q):
+        d.qpos[m.jnt_qposadr[m.joint(name).id]] = v
+    mujoco.mj_forward(m, d)
+    return mujoco, m, d
+
+
 def write(path: Path, doc: dict) -> Path:
     path.write_text(yaml.safe_dump(doc, sort_keys=False))
     return path
@@ -119,7 +132,6 @@ def test_a_xacro_part_without_xacrodoc_names_the_file(tmp_path, monkeypatch):
 
 
 def test_ik_home_reproduces_the_task_palm_pose_with_the_margin(tmp_path):
-    mujoco = pytest.importorskip("mujoco")
     doc = expanded_document("default")
     doc["arm"]["home"] = [0.0, -0.5, 0.0, 1.0, 0.0, 0.5, 0.0]          # palm somewhere else
     path = tmp_path / "robot.yaml"
@@ -131,13 +143,7 @@ def test_ik_home_reproduces_the_task_palm_pose_with_the_margin(tmp_path):
     lo, hi = spec.arm.lower + margin, spec.arm.upper - margin
     assert np.all(spec.arm_home >= lo - 1e-4) and np.all(spec.arm_home <= hi + 1e-4)   # 4 decimals written
     # Independent FK: MuJoCo's of the composed URDF at the written home, the palm offset applied by hand.
-    s = mujoco.MjSpec.from_file(str(composed_urdf(spec)))
-    s.compiler.fusestatic = False
-    m = s.compile()
-    d = mujoco.MjData(m)
-    for name, v in zip(spec.joint_names, spec.home):
-        d.qpos[m.jnt_qposadr[m.joint(name).id]] = v
-    mujoco.mj_forward(m, d)
+    _, m, d = mujoco_at(spec, spec.home)
     body = m.body(spec.hand.palm.link).id
     palm = spec.hand.palm
     w, x, y, z = palm.quat
@@ -205,15 +211,8 @@ def test_damping_ratio_of_a_joint_with_a_closed_form_inertia(tmp_path):
 
 
 def test_mass_matrix_equals_mujocos_for_the_default_robot():
-    mujoco = pytest.importorskip("mujoco")
     spec = load_robot("default")
-    s = mujoco.MjSpec.from_file(str(composed_urdf(spec)))
-    s.compiler.fusestatic = False
-    m = s.compile()
-    d = mujoco.MjData(m)
-    for name, v in zip(spec.joint_names, spec.home):
-        d.qpos[m.jnt_qposadr[m.joint(name).id]] = v
-    mujoco.mj_forward(m, d)
+    mujoco, m, d = mujoco_at(spec, spec.home)
     full = np.zeros((m.nv, m.nv))
     mujoco.mj_fullM(m, d, full)
     dofs = [m.jnt_dofadr[m.joint(n).id] for n in spec.joint_names]

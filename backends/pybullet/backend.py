@@ -199,27 +199,23 @@ class PybulletBackend(Backend):
     def contact_flags(self) -> np.ndarray:
         return self.state.flags.copy()
 
-    def contacts(self, env_id: int) -> Contacts:
+    def _on_world(self, method: str, env_id: int):
+        """WorldGroup.method(local index) for one world, in this process or in its worker."""
         w = int(env_id)
         if not 0 <= w < self.num_envs:
-            raise IndexError(f"contacts: env_id {env_id} not in [0, {self.num_envs})")
+            raise IndexError(f"{method}: env_id {env_id} not in [0, {self.num_envs})")
         for i, (start, stop) in enumerate(self._blocks):
             if start <= w < stop:
                 if i == 0:
-                    return self._group.contacts(w - start)
-                return self._pool.call("contacts", {i - 1: (w - start,)})[i - 1]
+                    return getattr(self._group, method)(w - start)
+                return self._pool.call(method, {i - 1: (w - start,)})[i - 1]
         raise AssertionError("unreachable")
 
+    def contacts(self, env_id: int) -> Contacts:
+        return self._on_world("contacts", env_id)
+
     def self_contacts(self, env_id: int):
-        w = int(env_id)
-        if not 0 <= w < self.num_envs:
-            raise IndexError(f"self_contacts: env_id {env_id} not in [0, {self.num_envs})")
-        for i, (start, stop) in enumerate(self._blocks):
-            if start <= w < stop:
-                if i == 0:
-                    return self._group.self_contacts(w - start)
-                return self._pool.call("self_contacts", {i - 1: (w - start,)})[i - 1]
-        raise AssertionError("unreachable")
+        return self._on_world("self_contacts", env_id)
 
     def faults(self) -> np.ndarray:
         return self.state.faults.copy()

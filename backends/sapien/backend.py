@@ -135,19 +135,19 @@ class SapienBackend(Backend):
     def contact_flags(self) -> np.ndarray:
         return self._flags.copy()
 
-    def contacts(self, env_id: int) -> Contacts:
+    def _on_world(self, method: str, env_id: int):
+        """Shard.method(local index) for one world, on the shard that holds it."""
         (i,) = world_ids([env_id], self.num_envs)
         s = int(np.searchsorted(self._pool.starts, i, side="right") - 1)
         args = [None] * self.num_shards
         args[s] = (int(i - self._pool.starts[s]),)
-        return self._pool.call("contacts", args)[s]
+        return self._pool.call(method, args)[s]
+
+    def contacts(self, env_id: int) -> Contacts:
+        return self._on_world("contacts", env_id)
 
     def self_contacts(self, env_id: int):
-        (i,) = world_ids([env_id], self.num_envs)
-        s = int(np.searchsorted(self._pool.starts, i, side="right") - 1)
-        args = [None] * self.num_shards
-        args[s] = (int(i - self._pool.starts[s]),)
-        return self._pool.call("self_contacts", args)[s]
+        return self._on_world("self_contacts", env_id)
 
     def faults(self) -> np.ndarray:
         return self._faults.copy()
