@@ -20,9 +20,12 @@ def _group_table(title: str, group: JointGroupSpec, posture: np.ndarray, posture
 
 
 def _part(part: DescriptionPart) -> str:
+    text = str(part.file) if part.part is None else f"part {part.part.stem} ({part.file})"
+    if part.drop:
+        text += f" without {', '.join(part.drop)}"
     if part.parent_link is None:
-        return str(part.file)
-    return f"{part.file} on {part.parent_link!r} at pos {list(part.pos)} quat {list(part.quat)}"
+        return text
+    return f"{text} on {part.parent_link!r} at pos {list(part.pos)} quat {list(part.quat)}"
 
 
 def _axis(v: np.ndarray) -> list[float]:
