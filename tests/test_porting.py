@@ -17,9 +17,10 @@ import pytest
 import yaml
 
 from bgr.cli import main
+from bgr.learn.checkpoint import hand_fingerprint
 from bgr.robot.check import check_robot, engine_self_contacts
 from bgr.robot.dynamics import damping_ratios, mass_matrix
-from bgr.robot.home import reference_palm_pose
+from bgr.robot.home import reference_palm_pose, solve_home
 from bgr.robot.loader import expanded_document, load_robot
 from bgr.robot.spec import RobotSpecError
 from bgr.robot.urdf import composed_urdf, robot_model
@@ -74,12 +75,25 @@ def test_dropping_the_panda_gripper_gives_a_robot_without_its_joints(tmp_path):
     assert not {"panda_finger_joint1", "panda_finger_joint2", "panda_hand_joint"} & set(model.joints)
     assert spec.joint_names[:7] == tuple(f"panda_joint{i}" for i in range(1, 8)) and spec.nq == 27
     assert spec.description[0].drop == ("panda_hand",)
+    assert hand_fingerprint(spec) == hand_fingerprint(load_robot("default"))     # the shipped student fits
     with pytest.raises(RobotSpecError, match=r"panda_finger_joint1.*every moving joint must be actuated.*drop"):
         load_robot(write(tmp_path / "gripper.yaml", panda_doc(drop=False)))
     bad = panda_doc()
     bad["description"][0]["drop"] = ["no_such_link"]
     with pytest.raises(RobotSpecError, match=r"description\[0\].*no_such_link.*neither a link nor a joint"):
         load_robot(write(tmp_path / "bad.yaml", bad))
+
+
+def test_a_part_yaml_error_names_the_part_file(tmp_path):
+    part = tmp_path / "my_hand.yaml"
+    hand = expanded_document("default")["hand"]
+    part.write_text(yaml.safe_dump({"name": "my_hand", "file": str(Path(load_robot("default").description[1].file)),
+                                    "hand": {**hand, "kp": -1.0}}, sort_keys=False))
+    doc = {"name": "r", "description": [{"part": "bgr_arm"}, {"part": str(part), "parent_link": "flange"}]}
+    with pytest.raises(RobotSpecError, match=rf"^{part}: field 'hand.kp': expected a number >= 0"):
+        load_robot(write(tmp_path / "robot.yaml", doc))
+    doc["hand"] = {"kp": 3.0}                                   # the robot YAML's own key wins over the part's
+    assert load_robot(write(tmp_path / "robot.yaml", doc)).hand.group.kp[0] == 3.0
 
 
 XACRO = """<?xml version="1.0"?>
@@ -169,6 +183,18 @@ def test_ik_home_out_writes_elsewhere_and_refuses_an_impossible_margin(tmp_path,
     assert main(["robots", "home", str(src), "--margin", "3.0"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("bgr: error: ") and "--margin 3" in err and "narrower" in err
+
+
+@needs_panda
+def test_ik_home_prefers_a_posture_without_a_low_wrist_and_says_when_there_is_none(tmp_path):
+    good = load_robot(write(tmp_path / "good.yaml", panda_doc()))       # hand turned -45 deg about the flange
+    sol = solve_home(good, starts=8)
+    assert sol.low_links == ()
+    doc = panda_doc()
+    doc["description"][1]["rpy"] = [0.0, 0.0, 0.785]                  # +45 deg: the wrist housing hangs low
+    bad = load_robot(write(tmp_path / "bad.yaml", doc))
+    sol = solve_home(bad, starts=8)
+    assert "panda_link7" in sol.low_links
 
 
 # ----------------------------------------------------------------------------- gains

@@ -74,4 +74,7 @@ def run_home(ns) -> int:
     print(f"palm pose error {1000 * sol.position_error:.3f} mm, {np.degrees(sol.angle_error):.4f} deg; "
           f"every joint >= {sol.min_margin:.3f} rad from its limits ({sol.converged_starts} of {ns.starts} starts "
           f"converged); wrote {out}")
+    if sol.low_links:
+        print(f"warning: no solution keeps every arm link above the palm face: {', '.join(sol.low_links)} reach "
+              "deeper than the hand (turn the hand mount about the flange; bgr robots check shows by how much)")
     return 0

@@ -100,14 +100,15 @@ def _world(model: UrdfModel, spec: RobotSpec, q: dict[str, float], link: str) ->
     return make_transform(spec.mount_pos, spec.mount_quat) @ model.link_pose(link, q)
 
 
-def clearances(spec: RobotSpec) -> tuple[float, list[LinkClearance]]:
-    """(hand reach below the palm face at pre-grasp, every arm link's clearance) at home."""
+def clearances(spec: RobotSpec, q_arm: np.ndarray | None = None) -> tuple[float, list[LinkClearance]]:
+    """(hand reach below the palm face at pre-grasp, every arm link's clearance) at arm joints q_arm (default: home)."""
     element = compose_element(spec.description, spec.name)
     model = model_from_element(element, str(spec.source))
     geometry = link_geometry(element)
     chain = palm_chain(spec)
-    q = dict(zip(spec.joint_names, spec.home))
-    T_palm, J = chain.fk_and_jacobian(spec.arm_home[None])
+    q_arm = spec.arm_home if q_arm is None else np.asarray(q_arm, dtype=float)
+    q = dict(zip(spec.joint_names, np.concatenate([q_arm, spec.hand.pregrasp])))
+    T_palm, J = chain.fk_and_jacobian(q_arm[None])
     face, n = T_palm[0, :3, 3], T_palm[0, :3, 2]
     hand_links = model.descendants(spec.flange_link) | {spec.flange_link}
     moved_by_hand = {l for l in hand_links

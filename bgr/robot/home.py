@@ -2,8 +2,9 @@
 
 The task's palm pose is the default robot's palm pose at its home (the reference every shipped policy
 and task was made with). Engine-free: damped least squares on `bgr.kinematics.palm_chain`, projected into
-the joint limits shrunk by a margin, from the current home and seeded random starts; of the converged
-solutions the one farthest from its limits wins.
+the joint limits shrunk by a margin, from the current home and seeded random starts. Of the converged
+solutions, those with no arm link below the palm face deeper than the hand (bgr.robot.clearance) come
+first, and among them the one farthest from its limits wins.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import numpy as np
 from bgr.errors import BgrError
 from bgr.geometry import rotvec_log
 from bgr.kinematics import SerialChain, palm_chain
+from bgr.robot.clearance import clearances
 from bgr.robot.loader import load_robot
 from bgr.robot.spec import RobotSpec
 
@@ -36,6 +38,7 @@ class HomeSolution:
     angle_error: float         # rad
     min_margin: float          # rad (m for prismatic joints): the smallest distance of a joint to a limit
     converged_starts: int      # of the starts tried
+    low_links: tuple[str, ...] = ()   # arm links reaching below the palm face deeper than the hand (none: clear)
 
 
 def reference_palm_pose() -> np.ndarray:
@@ -98,12 +101,13 @@ def solve_home(spec: RobotSpec, target: np.ndarray | None = None, margin: float 
         if pos < 10 * POSITION_TOL and ang < 10 * ANGLE_TOL:
             converged += 1
             m = float(np.min(np.minimum(q - spec.arm.lower, spec.arm.upper - q)))
-            if best is None or m > best.min_margin:
-                best = HomeSolution(q, pos, ang, m, 0)
+            low = tuple(c.link for c in clearances(spec, q)[1] if c.warn)
+            if best is None or (len(low), -m) < (len(best.low_links), -best.min_margin):
+                best = HomeSolution(q, pos, ang, m, 0, low)
         elif pos + ang < sum(best_err):
             best_err = (pos, ang)
     if best is None:
         raise HomeError(f"{spec.source}: no home reaches the palm pose with every joint {margin:g} from its limits "
                         f"({len(candidates)} starts; closest: {1000 * best_err[0]:.1f} mm, "
                         f"{np.degrees(best_err[1]):.1f} deg); move the mount, or lower --margin")
-    return HomeSolution(best.q, best.position_error, best.angle_error, best.min_margin, converged)
+    return HomeSolution(best.q, best.position_error, best.angle_error, best.min_margin, converged, best.low_links)
