@@ -441,7 +441,7 @@ def _description_file(r: _Reader, value: Any, field: str) -> Path:
     return file
 
 
-def _read_part_yaml(r: _Reader, path: Path, field: str) -> tuple[Path, tuple[str, ...], dict, list]:
+def _read_part_yaml(r: _Reader, path: Path) -> tuple[Path, tuple[str, ...], dict, list]:
     """(description file, drop, {"arm"/"hand": raw mapping}, collision_exclude pairs) of a part YAML."""
     pr = r.within(path)
     doc = pr.mapping(_read_yaml(path), "", _PART_YAML)
@@ -474,7 +474,7 @@ def _read_description(r: _Reader, value: Any) -> tuple[tuple[DescriptionPart, ..
         part_yaml = None
         if "part" in raw:
             part_yaml = _resolve_part(r, raw["part"], f"{field}.part")
-            file, part_drop, brought, exclude = _read_part_yaml(r, part_yaml, f"{field}.part")
+            file, part_drop, brought, exclude = _read_part_yaml(r, part_yaml)
             drop = part_drop + tuple(d for d in drop if d not in part_drop)
             for key, section in brought.items():
                 sections[key].append((part_yaml, section))
