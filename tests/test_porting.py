@@ -53,7 +53,7 @@ def write(path: Path, doc: dict) -> Path:
 
 
 def panda_doc(drop: bool = True) -> dict:
-    entry = {"file": str(PANDA)}
+    entry = {"file": "python://pybullet_data/franka_panda/panda.urdf"}     # wherever pybullet_data is installed
     if drop:
         entry["drop"] = ["panda_hand"]
     return {"name": "panda-bgrhand",
@@ -74,10 +74,14 @@ def test_dropping_the_panda_gripper_gives_a_robot_without_its_joints(tmp_path):
         assert gone not in model.links
     assert not {"panda_finger_joint1", "panda_finger_joint2", "panda_hand_joint"} & set(model.joints)
     assert spec.joint_names[:7] == tuple(f"panda_joint{i}" for i in range(1, 8)) and spec.nq == 27
-    assert spec.description[0].drop == ("panda_hand",)
+    assert spec.description[0].drop == ("panda_hand",) and spec.description[0].file == PANDA.resolve()
     assert hand_fingerprint(spec) == hand_fingerprint(load_robot("default"))     # the shipped student fits
     with pytest.raises(RobotSpecError, match=r"panda_finger_joint1.*every moving joint must be actuated.*drop"):
         load_robot(write(tmp_path / "gripper.yaml", panda_doc(drop=False)))
+    missing = panda_doc()
+    missing["description"][0]["file"] = "python://no_such_package_bgr/arm.urdf"
+    with pytest.raises(RobotSpecError, match=r"description\[0\]\.file.*no_such_package_bgr.*not installed"):
+        load_robot(write(tmp_path / "missing.yaml", missing))
     bad = panda_doc()
     bad["description"][0]["drop"] = ["no_such_link"]
     with pytest.raises(RobotSpecError, match=r"description\[0\].*no_such_link.*neither a link nor a joint"):

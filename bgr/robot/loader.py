@@ -8,6 +8,7 @@ expected. Bare names (``"default"``) resolve to the packaged ``bgr.robots/<name>
 
 from __future__ import annotations
 
+import importlib.util
 import math
 import os
 import re
@@ -38,6 +39,7 @@ from bgr.robot.urdf import (
 
 PACKAGE = "bgr.robots"
 ASSET_SCHEME = "asset://"
+PYTHON_SCHEME = "python://"   # python://pybullet_data/franka_panda/panda.urdf: inside an installed package
 ASSET_ENV = "BGR_ASSET_DIR"
 LIMIT_TOL = 1e-9           # rad; home / pre-grasp may sit on a limit
 
@@ -201,9 +203,12 @@ class _Reader:
         return pos, quat
 
     def file_path(self, value: Any, field: str) -> Path:
-        """A file named relative to the YAML's folder, absolute, or asset://rel under the asset dir."""
+        """A file named relative to the YAML's folder, absolute, asset://rel under the asset dir, or
+        python://PACKAGE/rel inside an installed Python package's folder (e.g. pybullet_data)."""
         text = self.string(value, field)
-        if text.startswith(ASSET_SCHEME):
+        if text.startswith(PYTHON_SCHEME):
+            path = self._python_path(text, field)
+        elif text.startswith(ASSET_SCHEME):
             if self.asset_dir is None:
                 raise self.error(field, f"{text!r} lies in the asset directory, but none is set: pass "
                                         f"asset_dir= (CLI: --asset-dir DIR) or set {ASSET_ENV}")
@@ -217,6 +222,19 @@ class _Reader:
         if not path.is_file():
             raise self.error(field, f"file not found: {path}")
         return path.resolve()
+
+    def _python_path(self, text: str, field: str) -> Path:
+        """python://PACKAGE/rel: rel inside the folder of an installed package, found without importing it."""
+        package, _, rest = text[len(PYTHON_SCHEME):].partition("/")
+        try:
+            found = importlib.util.find_spec(package) if re.fullmatch(r"[A-Za-z_][\w.]*", package) else None
+        except (ImportError, ValueError):
+            found = None
+        folders = list(found.submodule_search_locations or []) if found is not None else []
+        if not folders or not rest:
+            raise self.error(field, f"{text!r}: expected python://PACKAGE/path/in/it with PACKAGE an installed "
+                                    f"Python package (pip install it); {package!r} is not installed")
+        return Path(folders[0]) / rest
 
     def per_joint(self, value: Any, field: str, joints: Sequence[str], default: np.ndarray | None = None,
                   minimum: float | None = None, strict: bool = False) -> tuple[np.ndarray, list[str]]:
@@ -646,8 +664,8 @@ def expanded_document(path_or_name: str | os.PathLike, asset_dir: str | os.PathL
 
 
 def _absolute(value: Any, relative_to: Path) -> Any:
-    """A file path of a YAML made absolute against that YAML's folder (asset:// and None kept)."""
-    if not isinstance(value, str) or value.startswith(ASSET_SCHEME):
+    """A file path of a YAML made absolute against that YAML's folder (asset://, python:// and None kept)."""
+    if not isinstance(value, str) or value.startswith((ASSET_SCHEME, PYTHON_SCHEME)):
         return value
     path = Path(value).expanduser()
     return str(path if path.is_absolute() else (relative_to.parent / path).resolve())
