@@ -266,3 +266,67 @@ def test_log_to_a_file(spec, tmp_path):
     log.close()
     (line,) = [json.loads(s) for s in path.read_text().splitlines()]
     assert line["cause"] == "estop" and set(line) >= {"stamp", "cause", "group", "action", "joints", "values", "limits"}
+
+
+def test_a_command_jumping_past_a_limit_is_refused_and_the_arm_stops_in_closed_form(spec, stream):
+    """Every joint moves at v; at 50 ms the command of joint2 jumps 0.5 rad past its lower limit (the
+    beyond-limit fault): refused, the arm follows the stop from its last safe position and velocity,
+    q_last + v (s - s^2 / 2T), T = max|v| / a, and rests at q_last + v T / 2 within its limits."""
+    q = spec.home.copy()
+    a_max = 2.0
+    layer = layer_at(spec, q, stream, arm_deceleration_rad_s2=a_max, torque_limit=False)
+    v = np.linspace(-0.4, 0.4, 7)
+    moving, arm = run_arm_motion(spec, layer, q, v, 50)
+    q_last = moving[-1, spec.arm_slice]
+    np.testing.assert_allclose(q_last, arm_of(spec, q) + 50 * DT * v, atol=1e-12)   # followed until then
+    T = 0.4 / a_max
+    outs, vels = [], []
+    for k in range(1, 400):
+        t = 0.050 + k * DT
+        bad = arm + v * k * DT
+        bad[1] = spec.arm.lower[1] - 0.5
+        o = layer.filter(t, q, GroupCommand(bad, t, v), GroupCommand(hand_of(spec, q), t))
+        outs.append(o.position[spec.arm_slice])
+        vels.append(o.velocity[spec.arm_slice])
+        s = min(k * DT, T)
+        np.testing.assert_allclose(outs[-1], q_last + v * (s - s * s / (2 * T)), atol=1e-12)
+    outs, vels = np.array(outs), np.array(vels)
+    np.testing.assert_allclose(outs[-1], q_last + v * T / 2, atol=1e-12)
+    assert np.abs(vels[int(round(T / DT)):]).max() < 1e-12                     # velocity zero after the ramp
+    assert np.all((outs >= spec.arm.lower) & (outs <= spec.arm.upper))
+    (line,) = lines(stream)                                                    # logged once, at its onset
+    assert (line["cause"], line["group"], line["action"], line["joints"]) == ("position_limit", "arm", "refuse", ["joint2"])
+    assert line["values"] == [spec.arm.lower[1] - 0.5] and line["limits"] == [spec.arm.lower[1]]
+    assert line["stamp"] == pytest.approx(0.051)
+    t = 0.5                                                                    # an in-limit command resumes
+    back = outs[-1] + 1e-4
+    out = layer.filter(t, q, GroupCommand(back, t), GroupCommand(hand_of(spec, q), t)).position
+    np.testing.assert_allclose(out[spec.arm_slice], back, atol=1e-15)
+
+
+def test_a_trajectory_crossing_a_limit_is_clipped_within_the_tolerance_then_refused(spec, stream):
+    """joint1 is commanded at 0.5 rad/s through its upper limit: the output is min(command, upper) (clip
+    within `limit_tolerance_rad`), then, with the command further out, refused: it holds at the limit,
+    the last in-limit command, with zero velocity; a hand command past its limit is refused and held."""
+    upper, tol, c = spec.arm.upper[0], 0.02, 0.5
+    q = spec.home.copy()
+    q[0] = upper - 0.01
+    layer = layer_at(spec, q, stream, torque_limit=False, limit_tolerance_rad=tol)
+    arm = arm_of(spec, q).copy()
+    refused_at = None
+    for k in range(1, 121):                                     # 60 mrad: past the limit by 50 mrad
+        t = k * DT
+        arm[0] = q[0] + c * t
+        out = layer.filter(t, q, GroupCommand(arm, t), GroupCommand(hand_of(spec, q), t))
+        assert out.position[0] == pytest.approx(min(q[0] + c * t, upper), abs=1e-12)
+        if refused_at is None and arm[0] - upper > tol:
+            refused_at = t
+        if refused_at is not None:
+            assert out.velocity[0] == 0.0 and out.position[0] == upper
+    causes = [(l["cause"], l["action"], l["stamp"]) for l in lines(stream)]
+    assert causes == [("position_limit", "clip", pytest.approx(0.021)),
+                      ("position_limit", "refuse", pytest.approx(refused_at))]
+    hand = hand_of(spec, q).copy()
+    hand[3] = spec.hand.group.upper[3] + 2 * tol
+    out = layer.filter(0.2, q, GroupCommand(arm_of(spec, q), 0.2), GroupCommand(hand, 0.2))
+    np.testing.assert_array_equal(out.position[spec.hand_slice], hand_of(spec, q))

@@ -3,8 +3,11 @@
 Per group and per call (once per low-level period), in this order:
 1. watchdog: a missing command, or one older than `*_stale_s`, is not used; older than `timeout_s`
    (either group) latches a stop with cause `watchdog_timeout`;
-2. `non_finite`: a command with a NaN/inf is refused whole;
-3. `position_limit` (clip to the YAML limits), `velocity_limit` (clip the velocity feed-forward),
+2. `non_finite`: a command with a NaN/inf is refused whole; `position_limit` (refuse): a command more
+   than `limit_tolerance_rad` past a limit is refused whole too (it is a broken command, not a
+   rounding: following its clipped version drives the arm into its limit, where the position, rate
+   and torque clips take turns and the arm never comes to rest);
+3. `position_limit` (clip to the YAML limits: what is left is within the tolerance), `velocity_limit` (clip the velocity feed-forward),
    `rate_limit` (step from the last safe command <= v_max * period), `torque_limit` (static servo
    torque kp |q - q_measured| <= the YAML effort: position within effort/kp of the measurement).
 What is not used is replaced: the hand holds its last safe command (its grip); the arm, which may
@@ -46,6 +49,9 @@ class SafetyConfig:
     hand_stale_s: float = 0.25              # 3 periods of the 11.9 Hz hand policy
     timeout_s: float = 0.5                  # a command this stale latches a stop
     torque_limit: bool = True
+    # A command up to this far past a limit is clipped; further, refused (the low-level loop's
+    # extrapolation over one 5 ms arm period at ARM_QD_MAX 1.5 rad/s can overshoot by 7.5 mrad).
+    limit_tolerance_rad: float = 0.02
 
 
 @dataclass(frozen=True)
@@ -200,6 +206,12 @@ class SafetyLayer:
             events.append(self._event(now, "non_finite", lim.name, "refuse", idx, q + qd, np.full(q.shape, np.nan),
                                       lim.joints))
             return last, np.zeros_like(last), False
+        far = rules.beyond_limits(q, lim.lower, lim.upper, self.config.limit_tolerance_rad)
+        if far:
+            events.append(Intervention(now, "position_limit", lim.name, "refuse", tuple(lim.joints[h.joint] for h in far),
+                                       tuple(h.value for h in far), tuple(h.limit for h in far),
+                                       detail=f"more than {self.config.limit_tolerance_rad} rad past the limit"))
+            return last, np.zeros_like(last), False
         steps = [("position_limit", lambda x: rules.clip_position(x, lim.lower, lim.upper)),
                  ("rate_limit", lambda x: rules.rate_limit(x, last, lim.velocity, self.config.period_s))]
         if self.config.torque_limit:
@@ -233,7 +245,7 @@ class SafetyLayer:
         """Log each intervention that was not active in the previous period (onset only)."""
         active = set()
         for e in events:
-            key = (e.cause, e.group, e.joints)
+            key = (e.cause, e.group, e.action, e.joints)
             if key not in self._active and key not in active:
                 self.log.record(e)
             active.add(key)

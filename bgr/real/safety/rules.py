@@ -34,6 +34,12 @@ def clip_position(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> tuple[
     return out, _hits(q, np.where(q > upper, upper, lower), out != q)
 
 
+def beyond_limits(q: np.ndarray, lower: np.ndarray, upper: np.ndarray, tolerance: float) -> list[Hit]:
+    """Joints commanded more than `tolerance` past a limit (the whole command is then refused, not clipped)."""
+    over = np.where(q > upper, q - upper, np.where(q < lower, lower - q, 0.0))
+    return _hits(q, np.where(q > upper, upper, lower), over > tolerance)
+
+
 def clip_velocity(qd: np.ndarray, v_max: np.ndarray) -> tuple[np.ndarray, list[Hit]]:
     """Clip a velocity feed-forward to [-v_max, v_max]."""
     out = np.clip(qd, -v_max, v_max)
