@@ -23,6 +23,9 @@ def register(sub) -> None:
     dep.add_argument("--seed", type=int, default=0)
     dep.add_argument("--out", default=None, help="run folder (results.json, record, logs, timing)")
     dep.add_argument("--transport", choices=("shm", "iceoryx2"), default="shm")
+    dep.add_argument("--clock", choices=("robot", "wall"), default="robot",
+                     help="what the loops pace and stamp on: the robot's clock (joint-state stamps: sim time with "
+                          "--driver sim, the driver's clock on the real robot) or the wall clock; default: robot")
     dep.add_argument("--certificate", default=None, help="transfer certificate (default: beside the checkpoint)")
     dep.add_argument("--flexiv-serial", default=None)
     dep.add_argument("--hand-port", default=None)
@@ -42,7 +45,7 @@ def run_deploy(ns: argparse.Namespace) -> int:
         real = RealRobotConfig(ns.flexiv_serial, ns.hand_port)
     config = DeployConfig(driver=ns.driver, robot=ns.robot, checkpoint=ns.checkpoint, objects=ns.objects,
                           episodes=ns.episodes, seed=ns.seed, out=ns.out, backend=ns.backend,
-                          transport=ns.transport, certificate=ns.certificate, real=real)
+                          transport=ns.transport, clock=ns.clock, certificate=ns.certificate, real=real)
     try:
         s = deploy(config)
     except (DeployError, CheckpointError, RobotSpecError, FileNotFoundError, ValueError) as err:
@@ -52,7 +55,7 @@ def run_deploy(ns: argparse.Namespace) -> int:
     for loop in ("hand", "arm", "lowlevel"):
         t = s["timing"][loop]
         print(f"{loop:8s} period p50 {1e3 * t['p50_s']:.2f} ms, p99 {1e3 * t['p99_s']:.2f} ms, "
-              f"max {1e3 * t['max_s']:.2f} ms, overruns {t['overruns']}")
+              f"max {1e3 * t['max_s']:.2f} ms (wall clock), overruns {t['overruns']}")
     return 0
 
 

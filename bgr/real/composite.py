@@ -31,6 +31,10 @@ class CompositeDriver(Driver):
     def enable(self) -> None:
         self._each(lambda d, sl: d.enable())
 
+    def now(self) -> float:
+        """The first part's clock (the arm's): all parts stamp on the machine's monotonic clock."""
+        return self.parts[0].now()
+
     def read(self) -> JointState:
         states = [d.read() for d in self.parts]
 

@@ -58,6 +58,7 @@ class DeployConfig:
     fault: FaultPlan = FaultPlan()
     sim_start_q: tuple[float, ...] | None = None
     max_run_s: float = 3600.0
+    clock: str = "robot"          # RuntimeConfig.clock: "robot" (joint-state stamps: sim time here) or "wall"
 
 
 def gate(config: DeployConfig):
@@ -120,7 +121,7 @@ def runtime_config(config: DeployConfig, out: Path) -> RuntimeConfig:
                          driver=config.driver, backend=config.backend, objects=label, task=task, protocol=protocol,
                          episodes=episodes, transport=config.transport, prefix=f"bgr{os.getpid()}",
                          fault=config.fault, sim_start_q=config.sim_start_q, real=config.real,
-                         max_run_s=config.max_run_s)
+                         max_run_s=config.max_run_s, clock=config.clock)
 
 
 def deploy(config: DeployConfig) -> dict:
@@ -148,7 +149,7 @@ def write_results(config: DeployConfig, rc: RuntimeConfig, out: Path, supervisor
     summary.update(backend=config.backend if config.driver == "sim" else "real", policy="student",
                    robot=load_robot(rc.robot).name, objects=rc.objects, seed=config.seed, checkpoint=str(rc.checkpoint),
                    checkpoint_sha256=file_sha256(rc.checkpoint), bgr_version=bgr.__version__, driver=config.driver,
-                   transport=config.transport, fault=asdict(config.fault), wall_time_s=wall_s,
+                   transport=config.transport, clock=config.clock, fault=asdict(config.fault), wall_time_s=wall_s,
                    certificate=None if cert is None else str(cert.path), supervisor=supervisor,
                    load_average=os.getloadavg(), timing=_timing(out), outcomes=outcomes)
     (out / "results.json").write_text(json.dumps(summary, indent=1, default=_json_default))
@@ -159,7 +160,7 @@ def _timing(out: Path) -> dict:
     """Each loop's period figures and the reading-to-command latencies (s)."""
     t = {p.stem: json.loads(p.read_text()) for p in sorted((out / "timing").glob("*.json"))}
     rec = np.load(out / "record.npz")
-    for topic in ("arm", "hand"):
+    for topic in ("arm", "hand", "arm_wall", "hand_wall"):
         lat = rec[f"{topic}_latency"]
         if lat.size:
             t[f"{topic}_latency"] = {"p50_s": float(np.percentile(lat, 50)), "p99_s": float(np.percentile(lat, 99)),

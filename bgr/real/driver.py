@@ -7,6 +7,7 @@ reach it through `bgr.real.safety` (the layer between any controller and every d
 
 from __future__ import annotations
 
+import time
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from enum import Enum
@@ -104,6 +105,10 @@ class Driver(ABC):
     @property
     def dof(self) -> int:
         return len(self.joint_names)
+
+    def now(self) -> float:
+        """The driver's clock, the one its `JointState.stamp`s are on (the robot's clock; CLOCK_MONOTONIC here)."""
+        return time.monotonic()
 
     @abstractmethod
     def enable(self) -> None:

@@ -83,6 +83,9 @@ class FlexivArm(Driver):
             raise EnableError(f"flexiv: SwitchMode({mode.name}) failed: {e}") from e
         self._enabled = True
 
+    def now(self) -> float:
+        return self._clock()
+
     def read(self) -> JointState:
         s = self._robot.states()[self._group]
         return JointState(position=np.asarray(s.q, dtype=np.float64), velocity=np.asarray(s.dq, dtype=np.float64),

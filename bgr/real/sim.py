@@ -62,6 +62,11 @@ class SimConfig:
     period_s: float = 0.004
     realtime: bool = True
     object_xy: tuple[float, float] = (0.5, 0.0)   # where the object rests at reset (on the table)
+    clock: str = "wall"   # what states are stamped with: "wall" (the injected clock) or "sim" (simulation time)
+
+    def __post_init__(self) -> None:
+        if self.clock not in ("wall", "sim"):
+            raise ValueError(f"SimConfig.clock: expected 'wall' or 'sim', got {self.clock!r}")
 
 
 class SimDriver(Driver):
@@ -118,7 +123,7 @@ class SimDriver(Driver):
 
     def _publish(self) -> None:
         q, qd = self.backend.joint_state()
-        self._state = JointState(position=q[0].copy(), velocity=qd[0].copy(), stamp=self._clock())
+        self._state = JointState(position=q[0].copy(), velocity=qd[0].copy(), stamp=self.now())
 
     def step(self) -> None:
         """One control period of physics tracking the latest command (lock-step use; the thread calls it too)."""
@@ -135,6 +140,10 @@ class SimDriver(Driver):
             self.pacer.wait()
 
     # ---------------------------------------------------------------- interface
+    def now(self) -> float:
+        """Simulation time with `clock="sim"` (the robot's clock runs as fast as the physics), else the injected clock."""
+        return self.sim_time if self.config.clock == "sim" else self._clock()
+
     def enable(self) -> None:
         self._enabled = True
         if self.config.realtime and self._thread is None:

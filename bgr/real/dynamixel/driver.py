@@ -143,6 +143,9 @@ class DynamixelHand(Driver):
             self._rw(i, table.torque_enable, 1)
         self._enabled = True
 
+    def now(self) -> float:
+        return self._clock()
+
     def read(self) -> JointState:
         """One sync read of present current, velocity and position; an alert bit raises HardwareFault."""
         address, length = STATE_BLOCK

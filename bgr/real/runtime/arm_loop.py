@@ -7,8 +7,6 @@ score, then one IK step integrated from the previous arm command (the low-level 
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
 from bgr.arm.fsm import TrainingArm
@@ -19,7 +17,8 @@ from bgr.geometry import mat_to_pose
 from bgr.kinematics import palm_chain
 from bgr.real.runtime.config import RuntimeConfig, table_z
 from bgr.real.runtime.faults import FaultyWriter
-from bgr.real.runtime.loop import channels, robot_of, run_done, run_paced, write_timing
+from bgr.real.runtime.clock import lifeline
+from bgr.real.runtime.loop import channels, loop_clock, robot_of, run_done, run_paced, write_timing
 from bgr.real.runtime.messages import RUNNING, TRIGGER, ArmMsg
 
 
@@ -46,7 +45,9 @@ def main(cfg: RuntimeConfig, ready=None) -> None:
     ll = LowLevelConfig(dt=cfg.arm_period_s, nstep=1)
     lower, upper = robot.arm.lower, robot.arm.upper
     ch = channels(cfg, ("arm",), robot.arm.dof, robot.hand.group.dof)
-    out = FaultyWriter(ch["arm"], cfg.fault, time.monotonic)
+    alive = lifeline(cfg.max_run_s)
+    clock = loop_clock(cfg, ch["state"], alive)
+    out = FaultyWriter(ch["arm"], cfg.fault, clock.now)
     sl = robot.arm_slice
     s = {"episode": -1, "q": None, "seq": 0, "held": None}
 
@@ -79,11 +80,11 @@ def main(cfg: RuntimeConfig, ready=None) -> None:
             s["held"] = beyond_limit(s["q"], lower, upper) if s["held"] is None else s["held"]
             q_out, v = s["held"], np.zeros_like(v)
         s["seq"] += 1
-        out.write(ArmMsg(s["seq"], time.monotonic(), st.episode, st.seq, st.stamp, q_out, v,
+        out.write(ArmMsg(s["seq"], clock.now(), st.episode, st.seq, st.stamp, q_out, v,
                          cmd.palm_target[0], int(cmd.engage[0]), int(arm.phase[0])))
         return True
 
-    monitor = run_paced("arm", cfg.arm_period_s, body, cfg, ready)
+    monitor = run_paced("arm", cfg.arm_period_s, body, clock, alive, ready)
     write_timing(cfg, monitor)
     for c in ch.values():
         c.close()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from bgr.real.runtime.clock import CLOCKS
 from bgr.real.runtime.faults import FaultPlan
 from bgr.tasks.evaluation import EvalProtocol
 from bgr.tasks.grasp_lift import GraspLiftConfig
@@ -81,7 +82,15 @@ class RuntimeConfig:
     startup: StartupConfig = StartupConfig()
     sim_start_q: tuple[float, ...] | None = None   # sim only: where the robot starts (default: home)
     real: RealRobotConfig | None = None
-    max_run_s: float = 3600.0                   # every process ends after this long, whatever happens
+    max_run_s: float = 3600.0                   # every process ends after this long (wall clock), whatever happens
+    # What the loops pace, stamp and judge on (bgr.real.runtime.clock): "robot" = the joint-state stamps
+    # (sim time with the sim driver, the driver's clock = wall clock on the real robot), "wall" = CLOCK_MONOTONIC.
+    clock: str = "robot"
+    clock_stall_s: float = 5.0                  # robot clock: a hand/arm loop ends if it stops advancing this long
+
+    def __post_init__(self) -> None:
+        if self.clock not in CLOCKS:
+            raise ValueError(f"RuntimeConfig.clock: expected one of {CLOCKS}, got {self.clock!r}")
 
     def channel(self, topic: str) -> str:
         """The transport name of `topic` ("state", "arm", "hand", "control")."""

@@ -7,8 +7,6 @@ training env and the evaluation use; it imports neither TorchRL nor a simulator.
 from __future__ import annotations
 
 import sys
-import time
-
 import numpy as np
 import torch
 
@@ -18,7 +16,8 @@ from bgr.hand.student import student_net
 from bgr.learn.checkpoint import load_checkpoint
 from bgr.real.runtime.config import RuntimeConfig
 from bgr.real.runtime.faults import FaultyWriter
-from bgr.real.runtime.loop import channels, robot_of, run_done, run_paced, write_timing
+from bgr.real.runtime.clock import lifeline
+from bgr.real.runtime.loop import channels, loop_clock, robot_of, run_done, run_paced, write_timing
 from bgr.real.runtime.messages import RUNNING, TRIGGER, HandMsg
 
 
@@ -36,7 +35,9 @@ def main(cfg: RuntimeConfig, ready=None) -> None:
     robot = robot_of(cfg)
     net, hand = load_student(cfg.checkpoint, robot)
     ch = channels(cfg, ("hand",), robot.arm.dof, robot.hand.group.dof)
-    out = FaultyWriter(ch["hand"], cfg.fault, time.monotonic)
+    alive = lifeline(cfg.max_run_s)
+    clock = loop_clock(cfg, ch["state"], alive)
+    out = FaultyWriter(ch["hand"], cfg.fault, clock.now)
     sl = robot.hand_slice
     s = {"episode": -1, "q_tgt": None, "seq": 0, "last_state": 0}
 
@@ -66,10 +67,10 @@ def main(cfg: RuntimeConfig, ready=None) -> None:
         if armed and cfg.fault.kind == "nan_target":
             sent = np.full_like(sent, np.nan)
         s["seq"] += 1
-        out.write(HandMsg(s["seq"], time.monotonic(), st.episode, st.seq, st.stamp, sent, float(score[0])))
+        out.write(HandMsg(s["seq"], clock.now(), st.episode, st.seq, st.stamp, sent, float(score[0])))
         return True
 
-    monitor = run_paced("hand", cfg.hand_period_s, body, cfg, ready)
+    monitor = run_paced("hand", cfg.hand_period_s, body, clock, alive, ready)
     write_timing(cfg, monitor, {"torchrl_imported": "torchrl" in sys.modules, "mujoco_imported": "mujoco" in sys.modules})
     for c in ch.values():
         c.close()

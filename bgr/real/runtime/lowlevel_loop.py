@@ -18,6 +18,7 @@ import numpy as np
 
 from bgr.control.velocity_field import integrate_command
 from bgr.real.driver import JointCommand
+from bgr.real.runtime.clock import WallClock, lifeline
 from bgr.real.runtime.config import RuntimeConfig, table_z
 from bgr.real.runtime.faults import FaultyDriver
 from bgr.real.runtime.loop import channels, robot_of, run_paced, write_timing
@@ -35,7 +36,8 @@ def build_driver(cfg: RuntimeConfig, robot):
     if cfg.driver == "sim":
 
         scene = SceneSpec(robot=robot, objects=materialize(tuple(object_set(cfg.objects))))
-        return SimDriver(scene, SimConfig(cfg.backend, cfg.lowlevel_period_s, realtime=False))
+        return SimDriver(scene, SimConfig(cfg.backend, cfg.lowlevel_period_s, realtime=False,
+                                          clock="sim" if cfg.clock == "robot" else "wall"))
     from bgr.real.composite import CompositeDriver   # optional: the real-robot drivers (dynamixel-sdk, flexivrdk)
     from bgr.real.dynamixel.driver import DynamixelConfig, DynamixelHand   # optional: the real-robot drivers (dynamixel-sdk, flexivrdk)
     from bgr.real.flexiv import FlexivArm, FlexivConfig   # optional: the real-robot drivers (dynamixel-sdk, flexivrdk)
@@ -46,12 +48,19 @@ def build_driver(cfg: RuntimeConfig, robot):
 
 
 class LowLevel:
-    """The loop's state: driver behind the safety layer, channels, the episode being run, the record."""
+    """The loop's state: driver behind the safety layer, channels, the episode being run, the record.
 
-    def __init__(self, cfg: RuntimeConfig, clock=time.monotonic):
-        self.cfg, self.clock = cfg, clock
+    `clock` is what everything is stamped and judged on (safety layer, episodes, events, latencies):
+    the driver's clock (sim time with the sim driver) with cfg.clock "robot", else CLOCK_MONOTONIC.
+    """
+
+    LATENCY_RING = 4096       # wall time of the last published states, by seq (wall-clock latencies)
+
+    def __init__(self, cfg: RuntimeConfig):
+        self.cfg = cfg
         self.robot = robot = robot_of(cfg)
         self.sim = build_driver(cfg, robot)
+        self.clock = clock = self.sim.now if cfg.clock == "robot" else time.monotonic
         self.driver = FaultyDriver(self.sim, robot.hand.group.joints[5]) if cfg.fault.kind == "driver_fault" else self.sim
         out = Path(cfg.out)
         out.mkdir(parents=True, exist_ok=True)
@@ -61,7 +70,8 @@ class LowLevel:
         self.ch = channels(cfg, ("state",), robot.arm.dof, robot.hand.group.dof)
         self.events: list[dict] = []
         self.rows: list[np.ndarray] = []
-        self.latency = {"arm": [], "hand": []}
+        self.latency = {"arm": [], "hand": [], "arm_wall": [], "hand_wall": []}
+        self.published_wall = np.full(self.LATENCY_RING, np.nan)
         self.outcomes: list[dict] = []
         self.seq = 0
         self.ep_i, self.ep, self.t0, self.t_ep = -1, -1, 0.0, 0.0
@@ -122,6 +132,7 @@ class LowLevel:
         flags |= TRIGGER if self.trigger_at is not None else 0
         e = self.cfg.episodes[self.ep_i] if self.ep_i >= 0 else None
         self.seq += 1
+        self.published_wall[self.seq % self.LATENCY_RING] = time.monotonic()
         self.ch["state"].write(StateMsg(self.seq, state.stamp, self.ep, state.position, state.velocity, cmd,
                                         np.asarray(e.estimate if e else np.zeros(3)),
                                         np.asarray(e.reach_offset if e else np.zeros(3)), self.t0, flags))
@@ -198,6 +209,8 @@ class LowLevel:
             self.lost[topic] += msg.seq - last - 1
         self.last_seq[topic] = msg.seq
         self.latency[topic].append(now - msg.source_stamp)
+        if self.seq - msg.source_seq < self.LATENCY_RING:
+            self.latency[f"{topic}_wall"].append(time.monotonic() - self.published_wall[msg.source_seq % self.LATENCY_RING])
 
     def _judge(self, now: float, phase: int) -> None:
         cfg, e = self.cfg, self.cfg.episodes[self.ep_i]
@@ -243,7 +256,7 @@ class LowLevel:
         out = Path(self.cfg.out)
         rows = np.array(self.rows) if self.rows else np.zeros((0, 12 + 2 * len(self.robot.home)))
         np.savez_compressed(out / "record.npz", rows=rows, joint_names=np.array(self.robot.joint_names),
-                            arm_latency=np.array(self.latency["arm"]), hand_latency=np.array(self.latency["hand"]))
+                            **{f"{k}_latency": np.array(v) for k, v in self.latency.items()})
         self.event(now, "messages_lost", **self.lost)
         (out / "outcomes.json").write_text(json.dumps(self.outcomes, indent=1))
         with open(out / "events.jsonl", "w") as f:
@@ -260,10 +273,11 @@ def main(cfg: RuntimeConfig, ready=None) -> None:
     ll = LowLevel(cfg)
     try:
         ll.start()
-        monitor = run_paced("lowlevel", cfg.lowlevel_period_s, ll.tick, cfg, ready)
+        monitor = run_paced("lowlevel", cfg.lowlevel_period_s, ll.tick, WallClock(), lifeline(cfg.max_run_s), ready,
+                            stamp=ll.clock)      # paced to wall time, stamped on the robot's clock
         write_timing(cfg, monitor)
     except StartupError as err:
-        ll.event(time.monotonic(), "error", detail=str(err))
+        ll.event(ll.clock(), "error", detail=str(err))
         raise
     finally:
         ll.finish()

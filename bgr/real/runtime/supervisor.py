@@ -30,7 +30,8 @@ class RuntimeFailure(RuntimeError):
 
 @dataclass
 class SupervisorReport:
-    """What the supervisor saw: exit codes, kills (stamp), exits it detected (stamp)."""
+    """What the supervisor saw: exit codes, kills, exits it detected; stamps on the run's clock (cfg.clock:
+    the newest joint-state stamp with "robot", CLOCK_MONOTONIC with "wall")."""
 
     exitcodes: dict = field(default_factory=dict)
     killed: dict = field(default_factory=dict)
@@ -48,10 +49,16 @@ def run(cfg: RuntimeConfig, n_arm: int, n_hand: int, start_timeout_s: float = 12
     report, procs = SupervisorReport(), {}
     control_seq = 0
 
+    def now() -> float:
+        if cfg.clock == "wall":
+            return time.monotonic()
+        st = topics["state"].read()
+        return st.stamp if st is not None else 0.0
+
     def control(command: int, code: int = 0) -> None:
         nonlocal control_seq
         control_seq += 1
-        topics["control"].write(ControlMsg(control_seq, time.monotonic(), command, code))
+        topics["control"].write(ControlMsg(control_seq, now(), command, code))
 
     try:
         for loop in LOOPS:
@@ -71,11 +78,11 @@ def run(cfg: RuntimeConfig, n_arm: int, n_hand: int, start_timeout_s: float = 12
             st = state.read()
             if kill and kill not in report.killed and st is not None and st.flags & TRIGGER:
                 os.kill(procs[kill].pid, signal.SIGKILL)
-                report.killed[kill] = time.monotonic()
+                report.killed[kill] = now()
             finishing = st is not None and st.flags & DONE      # the loops end by themselves now
             for name in ("hand", "arm"):
                 if name not in report.exits_detected and not procs[name].is_alive() and not finishing:
-                    report.exits_detected[name] = time.monotonic()
+                    report.exits_detected[name] = now()
                     control(STOP, STOP_CODES[name])
         if low.exitcode != 0:
             raise RuntimeFailure(f"the low-level process failed (exit code {low.exitcode}); see its log")
