@@ -22,11 +22,12 @@ class SlowRobot:
 
     def __init__(self, rate: float, start_after: float = 0.0):
         self.wall, self.rate, self.start_after = 0.0, rate, start_after
-        self.flags, self.frozen_at = 0, None
+        self.flags, self.frozen_at, self.naps = 0, None, 0
 
     def sleep(self, dt):
         assert dt > 0
         self.wall += dt
+        self.naps += 1
 
     def read(self):
         t = self.wall if self.frozen_at is None else min(self.wall, self.frozen_at)
@@ -56,6 +57,9 @@ def test_a_loop_paced_on_the_robot_clock_keeps_its_rate_in_robot_time(rate):
     assert pacer.overruns == 0
     assert (ticks[-1] - ticks[0]) / (len(ticks) - 1) == pytest.approx(0.005, rel=0.01)
     assert robot.wall == pytest.approx(0.7 + ticks[-1] / rate + 0.005 / rate, abs=PERIOD / rate + 1e-3)
+    assert clock.wall_per_robot == pytest.approx(1 / rate, rel=0.15)     # seen up to a nap late
+    # naps scaled by the measured wall time per robot second: a few per tick, not a busy poll at poll_s
+    assert (robot.naps - 0.7 / clock.max_sleep_s) / len(ticks) < 6
 
 
 def test_the_robot_clock_halts_when_the_run_is_done_the_parent_is_gone_or_the_clock_stalls():

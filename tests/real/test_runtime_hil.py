@@ -59,12 +59,12 @@ LATCH = {"kill_hand": "hand_process_exit", "kill_arm": "arm_process_exit", "dela
 CAUSE = {"loss_100pct": "stale_command"}
 
 
-BLOCKED = pytest.mark.xfail(strict=False, reason=(
-    "beyond_limit: the nearest limit is ~1 rad away; the arm gets blocked short of it and the clipped command "
-    "chatters between position/rate and torque limits (and stale-command stops under load): not at rest"))
+# beyond_limit: the command is refused, so the arm stops like a stale one: at rest within the longest stop
+# ramp (ARM_QD_MAX / max_acceleration = 1.5 / 3 = 0.5 s) after the reaction, plus SLACK.
+REST_BOUND = {"beyond_limit": SLACK + 0.5 + SLACK}
 
 
-@pytest.mark.parametrize("name", [pytest.param(n, marks=BLOCKED) if n == "beyond_limit" else n for n in FAULTS])
+@pytest.mark.parametrize("name", list(FAULTS))
 def test_fault_mid_grasp(name, tmp_path):
     plan, bound = FAULTS[name]
     run = tmp_path / name
@@ -78,3 +78,12 @@ def test_fault_mid_grasp(name, tmp_path):
     assert np.isfinite(f.arm_rest_s), f              # the arm ends at rest ...
     assert f.arm_within_limits, f                    # ... within its joint limits
     assert f.object_lift_m > MIN_LIFT, f             # and the object is still held
+    if name in REST_BOUND:
+        assert f.arm_rest_s <= REST_BOUND[name], f
+    if name == "beyond_limit":                       # refused (not clipped), naming the joint and its limit
+        ivs = [json.loads(x) for x in (run / "interventions.jsonl").read_text().splitlines()]
+        refused = [iv for iv in ivs if iv["cause"] == "position_limit" and iv["action"] == "refuse"]
+        assert refused and refused[0]["group"] == "arm", refused
+        j = ROBOT.arm.joints.index(refused[0]["joints"][0])
+        assert abs(refused[0]["values"][0] - refused[0]["limits"][0]) == pytest.approx(0.5, abs=1e-6)
+        assert refused[0]["limits"][0] in (LOWER[j], UPPER[j])

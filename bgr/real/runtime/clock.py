@@ -54,13 +54,18 @@ class RobotClock:
         self.stamp = 0.0
         self._seen_at: float | None = None      # wall time the stamp last advanced
         self._done = False
+        self.wall_per_robot = 1.0               # wall seconds per robot second, averaged over the stamp's advances
 
     def now(self) -> float:
         msg = self._state.read()
         if msg is not None:
             self._done = self._done or bool(msg.flags & DONE)
             if self._seen_at is None or msg.stamp > self.stamp:
-                self.stamp, self._seen_at = msg.stamp, self._wall()
+                wall = self._wall()
+                if self._seen_at is not None:
+                    ratio = (wall - self._seen_at) / (msg.stamp - self.stamp)
+                    self.wall_per_robot += 0.2 * (min(max(ratio, 1.0), 100.0) - self.wall_per_robot)
+                self.stamp, self._seen_at = msg.stamp, wall
         return self.stamp
 
     @property
@@ -72,12 +77,13 @@ class RobotClock:
         return self._done or self.stalled or not self._alive()
 
     def sleep(self, dt: float) -> None:
-        """Until the clock has advanced by `dt` (or it halts). Robot time runs at most at wall-clock speed (the
-        low-level loop is paced to wall time), so sleeping what is left in wall time never oversleeps; at most
-        `max_sleep_s` at a time, so that a halt is seen soon."""
+        """Until the clock has advanced by `dt` (or it halts). Each nap is half of what is left in robot time
+        times the wall time a robot second has been taking (half: the estimate may be up to twice too long
+        without oversleeping), at least `poll_s`, at most `max_sleep_s` (so that a halt is seen soon): a slow
+        robot clock is not polled in a busy loop that would take the CPU from the loop stepping it."""
         until = self.now() + dt
         while True:
             left = until - self.now()
             if left <= self.EPS or self.halted:
                 return
-            self._sleep(min(max(left, self.poll_s), self.max_sleep_s))
+            self._sleep(min(max(0.5 * left * self.wall_per_robot, self.poll_s), self.max_sleep_s))
