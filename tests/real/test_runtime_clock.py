@@ -94,8 +94,9 @@ def test_no_state_yet_is_no_stall():
     """Before the low-level loop publishes, the clock waits (bounded by `alive`), it does not give up."""
     robot = SlowRobot(1.0, start_after=30.0)
     clock = clock_of(robot, stall_s=2.0)
+    assert not clock.started
     clock.sleep(0.004)
-    assert robot.wall >= 30.0 and not clock.halted
+    assert robot.wall >= 30.0 and not clock.halted and clock.started
 
 
 def test_runtime_config_clock_is_checked():

@@ -31,6 +31,7 @@ class WallClock:
     """CLOCK_MONOTONIC, slept on with time.sleep; never halts by itself."""
 
     halted = False
+    started = True
 
     def __init__(self, wall: Callable[[], float] = time.monotonic, sleep: Callable[[float], None] = time.sleep):
         self.now, self.sleep = wall, sleep
@@ -67,6 +68,11 @@ class RobotClock:
                     self.wall_per_robot += 0.2 * (min(max(ratio, 1.0), 100.0) - self.wall_per_robot)
                 self.stamp, self._seen_at = msg.stamp, wall
         return self.stamp
+
+    @property
+    def started(self) -> bool:
+        """A first state has been seen (before it, the clock reads 0.0 and waits for the low-level loop)."""
+        return self._seen_at is not None
 
     @property
     def stalled(self) -> bool:

@@ -47,15 +47,16 @@ def run_paced(loop: str, period: float, body: Callable[[float], bool], clock: Ro
     """Signal `ready` (an Event), then call body(now) every `period` of `clock` until it returns False,
     `alive()` turns false or the clock halts. `now` is `stamp()` where given (the low-level loop: paced
     to wall time, stamping on the robot's clock), else the pacing clock's reading. Periods are recorded
-    on both the wall clock and `now`'s clock."""
+    on both the wall clock and `now`'s clock, from the clock's first reading on (a robot clock: its first state)."""
     pacer = Pacer(period, clock.now, clock.sleep)
     mon = LoopMonitors(RateMonitor(loop, period), RateMonitor(loop, period))
     if ready is not None:
         ready.set()
     while True:
         now = stamp() if stamp is not None else clock.now()
-        mon.wall.tick(time.monotonic())
-        mon.robot.tick(now)
+        if clock.started:                # not the wait for the low-level loop's first state
+            mon.wall.tick(time.monotonic())
+            mon.robot.tick(now)
         if not body(now) or not alive() or clock.halted:
             break
         pacer.wait()
