@@ -89,3 +89,11 @@ def test_stop_profile_with_a_bound_per_joint():
     q = np.array([stop_profile(q0, v0, a_max, t)[0] for t in np.arange(0.0, T + 0.01, dt)])
     accel = np.abs(np.diff(np.vstack([q0 - v0 * dt, q]), n=2, axis=0)) / dt**2
     assert np.all(accel.max(axis=0) <= a_max * (1 + 1e-6))
+
+
+def test_beyond_limits_names_joints_past_a_limit_by_more_than_the_tolerance():
+    lower, upper, tol = np.array([-1.0, -1.0, -1.0, -1.0]), np.array([1.0, 1.0, 1.0, 1.0]), 0.02
+    q = np.array([1.0 + 0.025, 1.0 + 0.015, -1.0 - 0.5, 0.3])
+    hits = rules.beyond_limits(q, lower, upper, tol)
+    assert [(h.joint, h.value, h.limit) for h in hits] == [(0, 1.025, 1.0), (2, -1.5, -1.0)]
+    assert rules.beyond_limits(q, lower, upper, 0.6) == []
