@@ -19,7 +19,7 @@ import numpy as np
 from bgr.arm.deploy import LightbulbArm, LightbulbConfig, PickPlaceArm, PickPlaceConfig, TrackingArm
 from bgr.arm.target import ScriptedTargetSource
 from bgr.envs.deployment import Deployment
-from bgr.tasks.protocols import draw_move, episode_rng
+from bgr.tasks.grasp_lift.protocols import draw_move, episode_rng
 from bgr.tasks.scenes import SceneChoice, draw_obstacle_poses, scene_choice
 
 ARM_MODULES = ("fsm", "timer", "pick-place", "track", "lightbulb")

@@ -2,7 +2,7 @@
 
 Episodes stream through the worlds of an env: a world whose episode is decided (held 2 s, physics
 fault, object off the table, or 30 s window over) starts the next planned episode at once. Every
-episode draws its object pose and randomisation from its own generator (`bgr.tasks.protocols.
+episode draws its object pose and randomisation from its own generator (`bgr.tasks.grasp_lift.protocols.
 episode_rng(seed, e)`) and physics worlds are independent, so the same command gives the same
 numbers, and an episode's draw does not depend on --num-envs (the scripted baseline's outcomes do
 not either; a learned policy's batched forward pass may differ in the last bits between batch sizes).
@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import sys
 import time
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
 import numpy as np
@@ -34,11 +34,12 @@ from bgr.objects.spec import ObjectSpec
 from bgr.provenance import report_path
 from bgr.robot.loader import load_robot
 from bgr.robot.spec import RobotSpec
-from bgr.tasks.evaluation import EpisodeOutcome, EpisodeTracker, EvalProtocol, protocol_dict, summarize
-from bgr.tasks.grasp_lift import EpisodeDraw, GraspLiftConfig, Randomization, draw_episodes
+from bgr.tasks.grasp_lift import GraspLiftConfig, evaluation_config
+from bgr.tasks.grasp_lift.evaluation import EpisodeOutcome, EpisodeTracker, EvalProtocol, protocol_dict, summarize
+from bgr.tasks.grasp_lift.protocols import (TASKS, DynamicProtocol, EpisodePlan, WorkspaceGrid, chunks, draw_move,
+                                            dynamic_objects, episode_rng, planned_draw, static_plan, workspace_figures,
+                                            workspace_plan)
 from bgr.tasks.perturbations import Perturbation
-from bgr.tasks.protocols import (DynamicProtocol, EpisodePlan, TASKS, WorkspaceGrid, chunks, draw_move, dynamic_objects,
-                                 episode_rng, static_plan, workspace_figures, workspace_plan)
 
 # The scripted baseline lifts this long after engaging: the closing command reaches the closed
 # posture ~0.7 s after engaging (Eq. 4, 2.5 rad/s), the servos then saturate; 1.0-2.5 s gave the
@@ -53,12 +54,6 @@ MAX_OBJECTS_PER_ENV = 128     # distinct objects in one env's scene (large sets 
 DEFAULT_NUM_ENVS = 32
 ARMS = (None, "timer")
 SEEDING = "episode e draws from numpy default_rng([seed, e, 0]); its dynamic move from default_rng([seed, e, 1])"
-
-
-def evaluation_config(protocol: EvalProtocol) -> GraspLiftConfig:
-    """The training task with the protocol's window, nominal objects and random object yaw."""
-    r = replace(Randomization.none(), object_yaw=(-np.pi, np.pi))
-    return replace(GraspLiftConfig(), episode_s=protocol.window_s, randomization=r)
 
 
 def scripted_policy(env: GraspLiftEnv) -> ScriptedClosure:
@@ -125,13 +120,6 @@ class Progress:
         eta_s = "?" if not np.isfinite(eta) else f"{eta:.0f} s"
         print(f"[{self.label}] {done}/{self.total} episodes, {el:.0f} s elapsed, ETA {eta_s}",
               file=sys.stderr, flush=True)
-
-
-def planned_draw(plan: EpisodePlan, row: int, cfg: GraspLiftConfig, seed: int, num_objects: int,
-                 local_index: int) -> EpisodeDraw:
-    """The draw of plan row `row` (its own `episode_rng`), for a scene of `num_objects` where its object is `local_index`."""
-    c = replace(cfg, spawn_x=tuple(plan.spawn_x[row]), spawn_y=tuple(plan.spawn_y[row]))
-    return draw_episodes(episode_rng(seed, plan.draw_key[row]), 1, num_objects, c, np.array([local_index]))
 
 
 def _run_chunk(env: GraspLiftEnv, policy, plan: EpisodePlan, rows: np.ndarray, local: dict, names: list[str],

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from bgr.io import atomic_write_bytes, atomic_write_json, atomic_write_text
-from bgr.tasks.evaluation import fault_breakdown
+from bgr.tasks.grasp_lift.evaluation import fault_breakdown
 
 FIGSIZE = (6.4, 4.8)     # inches; at DPI the PNGs are 640 x 480 pixels
 DPI = 100

@@ -158,7 +158,7 @@ def test_controller_block_end_to_end_on_mujoco(tmp_path, monkeypatch):
     """`--blocks controller` on MuJoCo, 2 episodes per cell in a 4 s window: no training, four cells, one table."""
     import functools
 
-    from bgr.tasks.evaluation import EvalProtocol
+    from bgr.tasks.grasp_lift.evaluation import EvalProtocol
 
     import bgr.evaluate
 

@@ -127,7 +127,7 @@ def test_observed_palm_frame_follows_an_arm_moved_without_a_step(env):
     q[:, arm] += np.array([0.2, -0.1, 0.1, 0.2, -0.2, 0.1, 0.3])
     pose = be.object_state()[0]
     be.reset(np.arange(N), q, pose)
-    obs = env._observe(env._read(), *env._rewards(env._read()))["observation"].numpy()
+    obs = env._observe(env._frame(env._read()))["observation"].numpy()
     palm = mat_to_pose(env.chain.fk(be.joint_state()[0][:, arm]))        # independent FK at the new q
     rel = quat_apply(quat_conj(palm[:, 3:]), pose[:, :3] - palm[:, :3])
     L = len(env.robot.hand.contact_links)

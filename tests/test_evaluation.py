@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from bgr.tasks.evaluation import EpisodeOutcome, EpisodeTracker, EvalProtocol, summarize
+from bgr.tasks.grasp_lift.evaluation import EpisodeOutcome, EpisodeTracker, EvalProtocol, summarize
 
 DT = 0.084
 GOAL = np.array([[0.5, 0.0, 0.2]])
@@ -76,7 +76,7 @@ def test_an_object_that_fell_off_ends_the_episode_as_a_failure_and_later_faults_
 
 def test_fault_reasons_are_counted_and_shown_apart_from_success():
     from bgr.report import report_markdown
-    from bgr.tasks.evaluation import format_table
+    from bgr.tasks.grasp_lift.evaluation import format_table
 
     faulted = [EpisodeOutcome("a", False, np.nan, 1, 0, True, fault_reason="MuJoCo warning BADQACC"),
                EpisodeOutcome("b", False, np.nan, 0, 0, True, fault_reason="MuJoCo warning BADQACC"),

@@ -290,7 +290,7 @@ def test_recorder_on_mujoco_ball_in_a_closed_hand():
     from bgr.evaluate import SCRIPTED_LIFT_DELAY_S, evaluation_config, scripted_policy
     from bgr.metrics.recorder import QualityRecorder
     from bgr.objects.spec import ObjectSpec
-    from bgr.tasks.evaluation import EvalProtocol
+    from bgr.tasks.grasp_lift.evaluation import EvalProtocol
 
     r = 0.03
     ball = ObjectSpec("ball", "sphere", (r,), mass=0.1)

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from bgr.objects.spec import ObjectSpec
-from bgr.tasks.evaluation import EpisodeTracker, EvalProtocol, summarize
+from bgr.tasks.grasp_lift.evaluation import EpisodeTracker, EvalProtocol, summarize
 from bgr.tasks.grasp_lift import GraspLiftConfig, draw_episodes
-from bgr.tasks.protocols import (WorkspaceGrid, cell_objects, chunks, draw_move, episode_rng, near_spherical, roundness,
+from bgr.tasks.grasp_lift.protocols import (WorkspaceGrid, cell_objects, chunks, draw_move, episode_rng, near_spherical, roundness,
                                  static_plan, workspace_figures, workspace_plan)
 
 DT = 0.084

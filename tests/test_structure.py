@@ -145,3 +145,39 @@ def test_no_library_function_takes_an_argparse_namespace():
                 if "Namespace" in annotation or (arg.arg in ("args", "ns", "namespace") and arg.arg in read):
                     offenders.append(f"{name}.{node.name}({arg.arg})")
     assert offenders == []
+
+
+def _reach(graph: dict[str, set[str]], start: str) -> set[str]:
+    """Every module that importing `start` loads (transitively)."""
+    seen, todo = set(), [start]
+    while todo:
+        for w in graph.get(todo.pop(), ()):
+            if w not in seen:
+                seen.add(w)
+                todo.append(w)
+    return seen
+
+
+def test_the_step_pipeline_only_reaches_down():
+    """q_cmd and the grasp score flow env -> hand module -> arm module -> controller -> backend (docs/architecture.md):
+    no stage imports a stage above it, and the task's terms import none of the stages, so none can call back up.
+    (The backends share only the servo law of Eq. 5, bgr.control.pd, a pure function, with the control package.)"""
+    graph, _ = import_graph()
+    above = {   # module prefix -> the stages above it (or beside it) that it must never load
+        "bgr.backends": ("bgr.control.lowlevel", "bgr.hand", "bgr.arm", "bgr.envs", "bgr.tasks", "bgr.learn"),
+        "bgr.control.lowlevel": ("bgr.hand", "bgr.envs", "bgr.tasks", "bgr.backends", "bgr.learn"),
+        "bgr.arm": ("bgr.hand", "bgr.control", "bgr.envs", "bgr.tasks", "bgr.backends", "bgr.learn"),
+        "bgr.hand.module": ("bgr.arm", "bgr.control.lowlevel", "bgr.envs", "bgr.tasks", "bgr.backends", "bgr.learn"),
+        "bgr.tasks.grasp_lift.observations": ("bgr.hand", "bgr.arm", "bgr.control", "bgr.envs", "bgr.backends"),
+        "bgr.tasks.grasp_lift.rewards": ("bgr.hand", "bgr.arm", "bgr.control", "bgr.envs", "bgr.backends"),
+        "bgr.tasks.grasp_lift.terminations": ("bgr.hand", "bgr.arm", "bgr.control", "bgr.envs", "bgr.backends"),
+        "bgr.tasks.registry": ("bgr.hand", "bgr.arm", "bgr.control", "bgr.envs", "bgr.backends"),
+    }
+    checked, wrong = 0, []
+    for name in graph:
+        for prefix, banned in above.items():
+            if name == prefix or name.startswith(prefix + "."):
+                checked += 1
+                wrong += [f"{name} -> {m}" for m in sorted(_reach(graph, name)) if m.startswith(banned)]
+    assert checked > 20
+    assert wrong == []

@@ -11,7 +11,7 @@ import pytest
 from scipy.stats import norm
 
 from bgr.robot.loader import load_robot, resolve_robot
-from bgr.tasks.evaluation import EvalProtocol
+from bgr.tasks.grasp_lift.evaluation import EvalProtocol
 from bgr.transfer import (CertificateError, default_certificate_path, default_thresholds, load_thresholds,
                           require_certificate, run_transfer, wilson_interval, write_certificate)
 from bgr.transfer.cellstore import TransferError

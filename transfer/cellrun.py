@@ -8,7 +8,7 @@ from dataclasses import asdict
 import numpy as np
 
 import bgr.evaluate as evaluation
-from bgr.tasks.evaluation import EvalProtocol
+from bgr.tasks.grasp_lift.evaluation import EvalProtocol
 from bgr.transfer.stats import wilson_interval
 from bgr.transfer.sweep import Cell, perturbation_params
 

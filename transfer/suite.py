@@ -12,7 +12,7 @@ from bgr.learn.checkpoint import robot_fingerprint
 from bgr.provenance import report_path
 from bgr.robot.loader import load_robot
 from bgr.robot.spec import RobotSpec
-from bgr.tasks.evaluation import EvalProtocol
+from bgr.tasks.grasp_lift.evaluation import EvalProtocol
 from bgr.transfer.cellrun import cell_key, run_cell
 from bgr.transfer.cellstore import TransferError, cell_path, load_cell, save_cell
 from bgr.transfer.certificate import write_certificate

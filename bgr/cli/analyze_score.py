@@ -7,7 +7,7 @@ from pathlib import Path
 from bgr.cli.flags import backend_flag, check_backends, evaluation_flags, output_folder, robot_flags
 from bgr.evaluate import EvalRequest
 from bgr.experiments.analyze_score import PAPER_RHO, analyze_score, command_line, rho_text, write_outputs
-from bgr.tasks.evaluation import EvalProtocol
+from bgr.tasks.grasp_lift.evaluation import EvalProtocol
 
 
 def register(sub) -> None:

@@ -10,8 +10,8 @@ from bgr.errors import UsageError
 from bgr.evaluate import EvalRequest, eval_title, evaluate_request
 from bgr.experiments.table2 import Table2Request, table2, table2_markdown
 from bgr.report import write_report
-from bgr.tasks.evaluation import EvalProtocol, format_table
-from bgr.tasks.protocols import DynamicProtocol, WorkspaceGrid
+from bgr.tasks.grasp_lift.evaluation import EvalProtocol, format_table
+from bgr.tasks.grasp_lift.protocols import DynamicProtocol, WorkspaceGrid
 
 
 def register(sub) -> None:

@@ -9,7 +9,7 @@ from pathlib import Path
 from bgr.cli.flags import check_backends, output_folder, positive_int, robot_flags
 from bgr.errors import UsageError
 from bgr.robot.loader import load_robot
-from bgr.tasks.evaluation import EvalProtocol
+from bgr.tasks.grasp_lift.evaluation import EvalProtocol
 from bgr.transfer.certificate import CertificateError, require_certificate
 from bgr.transfer.suite import run_transfer
 from bgr.transfer.sweep import SWEEP_NAMES

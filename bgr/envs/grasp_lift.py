@@ -1,9 +1,11 @@
 """The grasp-and-lift task as a batched TorchRL environment over any registered backend.
 
-Per policy step (84 ms): the policy's action (n hand targets + 1 score, all in [-1, 1]) becomes
-q_tgt through Eq. 1 and the engage override; the arm module turns the score into a palm target;
-the low-level controller expands both into 21 physics-step commands (Eq. 4, DLS IK); the backend
-steps; rewards and the teacher, critic and student observations are read back.
+Per policy step (84 ms): the hand module splits the policy's action (n hand targets + 1 score, all
+in [-1, 1]); the arm module turns the score into a palm target and engage; the hand module makes
+q_tgt (Eq. 1 and the engage override); the low-level controller expands both into 21 physics-step
+commands (Eq. 4, DLS IK); the backend steps; the task's terms (bgr.tasks.registry: observations,
+rewards, terminations, pure functions of one Frame) are evaluated on what the backend reads back.
+The env itself only owns what an env must: the worlds' episode state, resets, seeding and specs.
 
 An evaluation-time `Perturbation` (bgr.tasks.perturbations) changes servo gains, the Eq. 4 speed
 bound, object friction and mass, delays actions, corrupts the hand readings the policy sees, or
@@ -28,7 +30,7 @@ from bgr.backends.base import Backend
 from bgr.control.lowlevel import ARM_QD_MAX, LowLevelConfig, LowLevelController
 from bgr.envs.deployment import Deployment, obstacle_primitives
 from bgr.control.synergy import SynergyBasis
-from bgr.geometry import mat_to_pose, quat_apply, quat_conj
+from bgr.geometry import mat_to_pose
 from bgr.hand.module import HandModule
 from bgr.kinematics import palm_chain
 from bgr.objects.library import ObjectMixture, default_objects, materialize
@@ -36,10 +38,12 @@ from bgr.objects.spec import ObjectSpec
 from bgr.robot.loader import load_robot
 from bgr.robot.spec import RobotSpec
 from bgr.scene import SceneSpec
-from bgr.tasks import rewards
-from bgr.tasks.placement import place_objects
-from bgr.tasks.grasp_lift import EpisodeDraw, GraspLiftConfig, ObjectDeck, draw_episodes
+from bgr.tasks.grasp_lift import EpisodeDraw, Frame, GraspLiftConfig, ObjectDeck, draw_episodes, terminations
+from bgr.tasks.grasp_lift.placement import place_objects
+from bgr.tasks.grasp_lift.randomization import draw_disturbances, servo_gains
+from bgr.tasks.grasp_lift.rewards import total
 from bgr.tasks.perturbations import Perturbation
+from bgr.tasks.registry import Task, get_task
 
 OBS_KEYS = ("observation", "critic_observation", "student_observation")
 ENCODER_STREAM = 0x656E63   # spawn key of the encoder-noise random stream ("enc"), apart from the episode draws
@@ -140,8 +144,10 @@ class GraspLiftEnv(EnvBase):
         device: str | torch.device = "cpu",
         perturbation: Perturbation = Perturbation(),
         deployment: Deployment = Deployment(),
+        task: str | Task = "grasp_lift",
     ):
         super().__init__(device=device, batch_size=torch.Size([num_envs]))
+        self.task = task if isinstance(task, Task) else get_task(task)   # its observation, reward, termination terms
         mixture = objects if isinstance(objects, ObjectMixture) else None
         if mixture is not None:
             objects = mixture.objects
@@ -238,11 +244,10 @@ class GraspLiftEnv(EnvBase):
 
     # ------------------------------------------------------------------ specs
     def _make_specs(self) -> None:
-        N, n, L = self.num_envs, self.n_hand, len(self.robot.hand.contact_links)
-        b = (N,)
+        n, b = self.n_hand, (self.num_envs,)
+        width = {k: len(offset) for k, (offset, _) in self._scales().items()}
         self.observation_spec = Composite(
-            observation=Unbounded(shape=(*b, L + 3 + n), dtype=torch.float32),
-            critic_observation=Unbounded(shape=(*b, L + 3 + n + 9), dtype=torch.float32),
+            **{k: Unbounded(shape=(*b, width[k]), dtype=torch.float32) for k in self.task.observations},
             student_observation=Unbounded(shape=(*b, self.student_obs_dim), dtype=torch.float32),
             grasp_score=Bounded(low=0.0, high=1.0, shape=(*b, 1), dtype=torch.float32),
             engage=Binary(n=1, shape=(*b, 1), dtype=torch.bool),
@@ -252,12 +257,8 @@ class GraspLiftEnv(EnvBase):
             goal_position=Unbounded(shape=(*b, 3), dtype=torch.float32),
             object_index=Unbounded(shape=(*b, 1), dtype=torch.int64),
             object_scale=Unbounded(shape=(*b, 1), dtype=torch.float32),
-            reward_terms=Composite(
-                coverage=Unbounded(shape=(*b, 1), dtype=torch.float32),
-                height=Unbounded(shape=(*b, 1), dtype=torch.float32),
-                hold=Unbounded(shape=(*b, 1), dtype=torch.float32),
-                shape=b,
-            ),
+            reward_terms=Composite(**{k: Unbounded(shape=(*b, 1), dtype=torch.float32) for k in self.task.rewards},
+                                   shape=b),
             shape=b,
         )
         self.action_spec = Bounded(low=-1.0, high=1.0, shape=(*b, n + 1), dtype=torch.float32)
@@ -288,36 +289,15 @@ class GraspLiftEnv(EnvBase):
     def synergy(self, basis) -> None:
         self.hand.synergy = basis
 
-    def observation_scale(self, key: str) -> tuple[torch.Tensor, torch.Tensor]:
-        """(offset, scale) that map observation `key` to roughly [-1, 1]: nominal ranges, not statistics.
+    def _scales(self) -> dict:
+        return self.task.observation_scales(self.robot, self.cfg, self.table_z)
 
-        Contact flags as they are; the object in the palm frame over 0.1 m; hand joints about the
-        middle of their range over half the range; object world position about the spawn box centre
-        over 0.2 m, velocity over 0.5 m/s (rad/s); q - q_cmd over 0.2 rad (the command leads q by
-        at most the servo lag); q - q_tgt over half the joint range (the target can be anywhere
-        in the range).
-        """
-        hand, L, H = self.robot.hand.group, len(self.robot.hand.contact_links), self.cfg.history
-        mid, half = (hand.upper + hand.lower) / 2, np.maximum((hand.upper - hand.lower) / 2, 1e-3)
-        spawn = [np.mean(self.cfg.spawn_x), np.mean(self.cfg.spawn_y), self.table_z + 0.1]
-        teacher = (np.concatenate([np.zeros(L + 3), mid]), np.concatenate([np.ones(L), np.full(3, 0.1), half]))
-        parts = {
-            "observation": teacher,
-            "critic_observation": (np.concatenate([teacher[0], spawn, np.zeros(6)]),
-                                   np.concatenate([teacher[1], np.full(3, 0.2), np.full(6, 0.5)])),
-            "student_observation": self._student_scale(mid, half, H),
-        }
+    def observation_scale(self, key: str) -> tuple[torch.Tensor, torch.Tensor]:
+        """(offset, scale) that map observation `key` to roughly [-1, 1]: the task's nominal ranges, not statistics."""
+        parts = self._scales()
         if key not in parts:
             raise KeyError(f"observation_scale: unknown key {key!r}; expected one of {sorted(parts)}")
         return tuple(torch.as_tensor(a, dtype=torch.float32) for a in parts[key])
-
-    def _student_scale(self, mid: np.ndarray, half: np.ndarray, H: int) -> tuple[np.ndarray, np.ndarray]:
-        q_part = (np.tile(mid, H), np.tile(half, H))
-        mode = self.cfg.student_obs
-        if mode == "q":
-            return q_part
-        err_scale = np.full(H * len(mid), 0.2) if mode == "q_cmd" else np.tile(half, H)
-        return np.concatenate([q_part[0], np.zeros(H * len(mid))]), np.concatenate([q_part[1], err_scale])
 
     # ------------------------------------------------------------------ seeding
     def _set_seed(self, seed: int | None) -> None:
@@ -390,14 +370,8 @@ class GraspLiftEnv(EnvBase):
         pose, z_rest = place.pose, place.z_rest
         q0 = np.tile(spec.home, (n, 1))
         be.reset(ids, q0, pose)
-        gains = draw.gain_factor[:, None]
         hand = spec.hand_slice
-        kp, kd = np.tile(self.kp0, (n, 1)), np.tile(self.kd0, (n, 1))
-        kp[:, hand] *= gains
-        kd[:, hand] *= np.sqrt(gains)          # keeps the damping ratio of each servo
-        kp[:, hand] *= pert.kp_factor
-        kd[:, hand] *= pert.kd_factor
-        be.set_gains(ids, kp, kd)
+        be.set_gains(ids, *servo_gains(self.kp0, self.kd0, hand, draw.gain_factor, pert.kp_factor, pert.kd_factor))
         self.controller.reset(ids, q0)
         v_max = spec.hand.v_max * draw.v_max_factor * pert.v_max_factor
         self.controller.set_hand_speed(ids, v_max, spec.hand.slow_down_distance)
@@ -426,8 +400,7 @@ class GraspLiftEnv(EnvBase):
             ids = np.arange(self.num_envs)
         if len(ids):
             self.reset_worlds(ids)
-        reading = self._read()
-        out = self._observe(reading, *self._rewards(reading))
+        out = self._observe(self._frame(self._read()))
         del out["reward"]
         return out
 
@@ -513,24 +486,19 @@ class GraspLiftEnv(EnvBase):
         self.last["score"], self.last["engage"] = score, command.engage
         reading = self._read()
         self._draw_encoder_error(np.arange(self.num_envs))      # (no-op without an encoder perturbation)
-        self.hand.record(self._hand_reading(reading.q[:, hand]), self.controller.q_cmd[:, hand], q_tgt)
-        out = self._observe(reading, *self._rewards(reading))
-        truncated = (self.episode.steps >= self.max_steps) & ~out["terminated"].reshape(-1).numpy()
+        frame = self._frame(reading)
+        self.hand.record(frame.hand_q, self.controller.q_cmd[:, hand], q_tgt)
+        out = self._observe(frame)
+        truncated = terminations.truncated(self.episode.steps, self.max_steps, out["terminated"].reshape(-1).numpy())
         out["truncated"] = torch.as_tensor(truncated).reshape(-1, 1)
         out["done"] = out["terminated"] | out["truncated"]
         return out
 
     def _disturb(self, engaged: np.ndarray) -> None:
         """Random object velocity kicks (domain randomisation) in engaged worlds."""
-        r = self.cfg.randomization
-        if r.disturbance_probability <= 0:
-            return
-        hit = engaged & (self._rng.random(self.num_envs) < r.disturbance_probability)
-        ids = np.flatnonzero(hit)
+        ids, kicks = draw_disturbances(self._rng, engaged, self.cfg.randomization)
         if len(ids):
-            d = self._rng.normal(size=(len(ids), 3))
-            d *= r.disturbance_speed / np.linalg.norm(d, axis=1, keepdims=True)
-            self.backend.apply_object_velocity(ids, np.concatenate([d, np.zeros_like(d)], axis=1))
+            self.backend.apply_object_velocity(ids, kicks)
 
     def _read(self) -> Reading:
         """Joint state, object state, contact flags and faults of every world, one backend call each."""
@@ -539,29 +507,20 @@ class GraspLiftEnv(EnvBase):
         return Reading(q=be.joint_state()[0], object_pose=pose, object_vel=vel, flags=be.contact_flags(),
                        faults=be.faults() | self.action_fault)
 
-    def _rewards(self, reading: Reading) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        pose = reading.object_pose
-        c = rewards.coverage(reading.flags, self.robot.hand.contact_weights)
-        h = rewards.height(pose[:, 2], self.episode.z_rest, self.cfg.height_cap)
-        k = rewards.hold(pose[:, :3], self.episode.goal, self.cfg.hold_tolerance)
-        return c, h, k
+    def _frame(self, reading: Reading) -> Frame:
+        """The snapshot the task's terms read: the reading, the palm pose, the hand q the policy sees, the episode."""
+        return Frame(flags=reading.flags, object_pose=reading.object_pose, object_vel=reading.object_vel,
+                     palm_pose=self._palm_pose(reading.q), hand_q=self._hand_reading(reading.q[:, self.robot.hand_slice]),
+                     faults=reading.faults, goal=self.episode.goal, z_rest=self.episode.z_rest, table_z=self.table_z,
+                     contact_weights=self.robot.hand.contact_weights)
 
-    def _observe(self, reading: Reading, coverage, height, hold) -> TensorDict:
-        """Observations, reward and termination of every world (truncation is set by the caller)."""
-        spec, N = self.robot, self.num_envs
-        q, pose, vel, faults = reading.q, reading.object_pose, reading.object_vel, reading.faults
-        flags = reading.flags.astype(np.float64)
-        palm = self._palm_pose(q)
-        rel = quat_apply(quat_conj(palm[:, 3:]), pose[:, :3] - palm[:, :3])
-        hq = self._hand_reading(q[:, spec.hand_slice])
-        teacher = np.concatenate([flags, rel, hq], axis=1)
-        critic = np.concatenate([teacher, pose[:, :3], vel], axis=1)
-        fell = pose[:, 2] < self.table_z + self.cfg.fall_height
-        terminated = faults | fell
-        cfg = self.cfg
-        reward = self.policy_dt * (cfg.coverage_weight * coverage + cfg.height_weight * height
-                                   + cfg.hold_weight * hold)
-        reward = np.where(faults, 0.0, reward)
+    def _observe(self, frame: Frame) -> TensorDict:
+        """Observations, reward and termination of every world from the task's terms (truncation: the caller's)."""
+        task, cfg, N = self.task, self.cfg, self.num_envs
+        obs = task.observe(frame, cfg)
+        terms = task.reward_terms(frame, cfg)
+        reward = total(terms, task.reward_weights(cfg), self.policy_dt, frame.faults)
+        terminated = terminations.any_of(task.termination_terms(frame, cfg))
         lifting = getattr(self.arm, "lifting", None)
         if lifting is None:
             lifting = getattr(self.arm, "phase", np.zeros(N, int)) == int(Phase.LIFT)
@@ -570,19 +529,17 @@ class GraspLiftEnv(EnvBase):
         bcol = lambda x: torch.as_tensor(np.asarray(x, bool), device=self.device).reshape(N, 1)  # noqa: E731
         return TensorDict(
             {
-                "observation": f32(teacher),
-                "critic_observation": f32(critic),
+                **{k: f32(v) for k, v in obs.items()},
                 "student_observation": f32(self.hand.observation()),
                 "grasp_score": col(self.last["score"]),
                 "engage": bcol(self.last["engage"]),
                 "lifting": bcol(lifting),
-                "physics_fault": bcol(faults),
-                "object_position": f32(pose[:, :3]),
+                "physics_fault": bcol(frame.faults),
+                "object_position": f32(frame.object_pose[:, :3]),
                 "goal_position": f32(self.episode.goal),
                 "object_index": torch.as_tensor(self.object_index, device=self.device).reshape(N, 1),
                 "object_scale": col(self.object_scale),
-                "reward_terms": TensorDict({"coverage": col(coverage), "height": col(height), "hold": col(hold)},
-                                           batch_size=[N]),
+                "reward_terms": TensorDict({k: col(v) for k, v in terms.items()}, batch_size=[N]),
                 "reward": col(reward),
                 "done": bcol(terminated),
                 "terminated": bcol(terminated),

@@ -19,7 +19,7 @@ from bgr.io import atomic_write_bytes
 from bgr.learn.policies import resolve_policy
 from bgr.objects.library import default_objects
 from bgr.robot.loader import load_robot
-from bgr.tasks.evaluation import EvalProtocol
+from bgr.tasks.grasp_lift.evaluation import EvalProtocol
 
 
 def record_traces(policy: str, robot="default", episodes: int = 8, seed: int = 0, backend: str = "mujoco",

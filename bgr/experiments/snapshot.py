@@ -8,7 +8,7 @@ import numpy as np
 from bgr.envs.grasp_lift import GraspLiftEnv
 from bgr.evaluate import SCRIPTED_LIFT_DELAY_S, evaluation_config, scripted_policy
 from bgr.objects.library import default_objects
-from bgr.tasks.evaluation import EvalProtocol
+from bgr.tasks.grasp_lift.evaluation import EvalProtocol
 
 
 def grasp_contact_sheet(robot="default", object_index: int = 0, times_s=(0.0, 1.5, 3.0, 4.5, 6.0, 8.0),

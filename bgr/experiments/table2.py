@@ -17,8 +17,8 @@ import bgr
 from bgr.evaluate import evaluate
 from bgr.io import atomic_write_json, atomic_write_text
 from bgr.report import jsonable, write_report
-from bgr.tasks.evaluation import EvalProtocol
-from bgr.tasks.protocols import DynamicProtocol, WorkspaceGrid
+from bgr.tasks.grasp_lift.evaluation import EvalProtocol
+from bgr.tasks.grasp_lift.protocols import DynamicProtocol, WorkspaceGrid
 
 
 @dataclass(frozen=True)

@@ -20,13 +20,13 @@ import bgr
 from bgr.real.runtime.config import EpisodeSpec, RealRobotConfig, RuntimeConfig, table_z
 from bgr.real.runtime.faults import FaultPlan
 from bgr.real.runtime.supervisor import run
-from bgr.tasks.evaluation import EpisodeOutcome, EvalProtocol, summarize
+from bgr.tasks.grasp_lift.evaluation import EpisodeOutcome, EvalProtocol, summarize
 from bgr.transfer import CertificateError, require_certificate
 from bgr.learn.checkpoint import CheckpointError, load_checkpoint
 from bgr.transfer.provenance import checkpoint_path
 from bgr.tasks.grasp_lift import draw_episodes
-from bgr.tasks.placement import place_objects
-from bgr.tasks.protocols import episode_rng, static_plan
+from bgr.tasks.grasp_lift.placement import place_objects
+from bgr.tasks.grasp_lift.protocols import episode_rng, static_plan
 from bgr.evaluate import evaluation_config, resolve_objects
 from bgr.objects.library import materialize
 from bgr.real.runtime.arm_loop import palm_quat_of

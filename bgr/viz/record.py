@@ -22,8 +22,8 @@ from bgr.evaluate import resolve_objects
 from bgr.robot.loader import load_robot
 from bgr.envs.grasp_lift import GraspLiftEnv
 from bgr.evaluate import evaluation_config, make_method, planned_draw
-from bgr.tasks.evaluation import EpisodeTracker, EvalProtocol
-from bgr.tasks.protocols import static_plan
+from bgr.tasks.grasp_lift.evaluation import EpisodeTracker, EvalProtocol
+from bgr.tasks.grasp_lift.protocols import static_plan
 
 
 @dataclass(frozen=True)

@@ -16,7 +16,7 @@ from bgr.real.faultcheck import fault_figures
 from bgr.real.replay import replay
 from bgr.real.runtime.faults import FaultPlan
 from bgr.robot.loader import load_robot
-from bgr.tasks.evaluation import EvalProtocol
+from bgr.tasks.grasp_lift.evaluation import EvalProtocol
 
 EVAL_KEYS = ("episodes", "objects_grasped", "per_attempt_success", "time_to_hold_s", "physics_faults", "backend",
              "policy", "robot", "objects", "seed", "checkpoint_sha256", "bgr_version")

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from bgr.real.runtime.faults import FaultPlan
-from bgr.tasks.evaluation import EvalProtocol
+from bgr.tasks.grasp_lift.evaluation import EvalProtocol
 from bgr.tasks.grasp_lift import GraspLiftConfig
 from bgr.scene import TableSpec
 

@@ -25,7 +25,7 @@ from bgr.real.runtime.messages import DONE, LATCHED, RUNNING, SHUTDOWN, STOP, ST
 from bgr.real.runtime.startup import StartupError, home_move
 from bgr.real.safety import GroupCommand, Intervention, InterventionLog, SafetyConfig, SafetyLayer, SafeRobot, stop_duration
 from bgr.scene import SceneSpec
-from bgr.tasks.evaluation import EpisodeTracker
+from bgr.tasks.grasp_lift.evaluation import EpisodeTracker
 from bgr.objects.library import materialize, object_set
 from bgr.real.sim import SimConfig, SimDriver
 

@@ -14,7 +14,7 @@ episode's draw never depends on how many worlds run at once or in which order ep
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -22,6 +22,8 @@ from bgr.errors import UsageError
 from bgr.objects.library import object_set
 from bgr.objects.mesh import object_extent, object_volume
 from bgr.objects.spec import ObjectSpec
+from bgr.tasks.grasp_lift.config import GraspLiftConfig
+from bgr.tasks.grasp_lift.randomization import EpisodeDraw, draw_episodes
 
 TASKS = ("static", "dynamic", "workspace")
 SPHERE_FILL = np.pi / 6.0     # volume of a sphere (or any ellipsoid) over that of its bounding box
@@ -234,3 +236,10 @@ def workspace_figures(outcomes, grid: WorkspaceGrid, box_x, box_y) -> dict:
         "success_inside_box": mean(inside),
         "success_outside_box": mean(~inside),
     }
+
+
+def planned_draw(plan: EpisodePlan, row: int, cfg: GraspLiftConfig, seed: int, num_objects: int,
+                 local_index: int) -> EpisodeDraw:
+    """The draw of plan row `row` (its own `episode_rng`), for a scene of `num_objects` where its object is `local_index`."""
+    c = replace(cfg, spawn_x=tuple(plan.spawn_x[row]), spawn_y=tuple(plan.spawn_y[row]))
+    return draw_episodes(episode_rng(seed, plan.draw_key[row]), 1, num_objects, c, np.array([local_index]))
