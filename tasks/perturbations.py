@@ -9,6 +9,8 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, fields
 
+import numpy as np
+
 from bgr.errors import UsageError
 from bgr.tasks.assignments import parse_assignments
 
@@ -94,3 +96,25 @@ def parse_perturbation(items: list[str] | tuple[str, ...]) -> Perturbation:
             kind = "an integer" if key == "latency_steps" else "a number"
             raise UsageError(f"--perturb {key}={text}: {key} expects {kind}, got {text!r}") from None
     return Perturbation(" ".join(f"{k}={v}" for k, v in values.items()), **values)
+
+
+def draw_encoder_error(p: Perturbation, n: int, dof: int, rng: np.random.Generator) -> np.ndarray:
+    """Encoder errors (n, dof) of one hand reading per world: the offset plus N(0, std^2) noise per joint
+    (noise drawn from `rng` only when std > 0)."""
+    err = np.full((n, dof), float(p.encoder_offset))
+    if p.encoder_noise_std > 0:
+        err += p.encoder_noise_std * rng.standard_normal((n, dof))
+    return err
+
+
+def delay_actions(pending: np.ndarray, valid: np.ndarray,
+                  action: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """One step of a latency FIFO of k actions per world, oldest first ((N, k, A) actions, (N, k) valid flags):
+    push this step's actions, pop the ones given k steps ago. Returns (applied (N, A), whether each was
+    given (N,), the new actions, the new flags); k = 0: `action` itself, all given."""
+    if pending.shape[1] == 0:
+        return action, np.ones(len(action), bool), pending, valid
+    applied, given = pending[:, 0].copy(), valid[:, 0].copy()
+    pending = np.concatenate([pending[:, 1:], action[:, None]], axis=1)
+    valid = np.concatenate([valid[:, 1:], np.ones((len(action), 1), bool)], axis=1)
+    return applied, given, pending, valid

@@ -38,7 +38,8 @@ class Task:
     rewards: Mapping[str, Term]
     reward_weights: Callable[[Any], Mapping[str, float]]     # config -> weight of each reward term
     terminations: Mapping[str, Term]
-    observation_scales: Callable[..., Mapping[str, tuple[np.ndarray, np.ndarray]]]  # (robot, config, table_z)
+    # (robot, config, table_z) -> (offset, scale) of every observation key and of "student_observation"
+    observation_scales: Callable[..., Mapping[str, tuple[np.ndarray, np.ndarray]]]
 
     def observe(self, frame, cfg) -> dict[str, np.ndarray]:
         return {k: term(frame, cfg) for k, term in self.observations.items()}

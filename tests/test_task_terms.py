@@ -160,3 +160,52 @@ def test_the_env_composes_the_terms_of_the_task_it_is_given(monkeypatch):
         env.close()
     with pytest.raises(UnknownTaskError, match="unknown task 'nope'"):
         GraspLiftEnv("mujoco", "default", num_envs=1, task="nope")
+
+
+# ------------------------------------------------------------------ randomisation and perturbed sensing
+def test_servo_gains_scale_the_hand_only_and_keep_its_damping_ratio():
+    from bgr.tasks.grasp_lift.randomization import servo_gains
+
+    kp0, kd0, hand = np.array([100.0, 100.0, 4.0, 9.0]), np.array([10.0, 10.0, 0.2, 0.3]), slice(2, 4)
+    kp, kd = servo_gains(kp0, kd0, hand, np.array([1.0, 4.0]), kp_factor=0.5, kd_factor=2.0)
+    np.testing.assert_array_equal(kp[:, :2], [[100, 100], [100, 100]])
+    np.testing.assert_array_equal(kd[:, :2], [[10, 10], [10, 10]])
+    np.testing.assert_allclose(kp[:, 2:], [[2.0, 4.5], [8.0, 18.0]])
+    np.testing.assert_allclose(kd[:, 2:], [[0.4, 0.6], [0.8, 1.2]])
+    # Without the perturbation, kd / sqrt(kp) (the damping ratio times a constant) is the nominal one.
+    kp, kd = servo_gains(kp0, kd0, hand, np.array([0.8, 1.2]))
+    np.testing.assert_allclose(kd[:, 2:] / np.sqrt(kp[:, 2:]), np.tile(kd0[2:] / np.sqrt(kp0[2:]), (2, 1)))
+
+
+def test_the_latency_fifo_applies_each_action_k_steps_late():
+    from bgr.tasks.perturbations import delay_actions
+
+    pending, valid = np.zeros((1, 2, 1)), np.zeros((1, 2), bool)
+    applied = []
+    for t in range(5):
+        a, given, pending, valid = delay_actions(pending, valid, np.array([[float(t + 1)]]))
+        applied.append((float(a[0, 0]), bool(given[0])))
+    assert applied == [(0.0, False), (0.0, False), (1.0, True), (2.0, True), (3.0, True)]
+    a, given, p2, v2 = delay_actions(np.zeros((2, 0, 1)), np.zeros((2, 0), bool), np.array([[5.0], [6.0]]))
+    assert a.tolist() == [[5.0], [6.0]] and given.all() and p2.shape == (2, 0, 1)
+
+
+def test_encoder_error_is_the_offset_plus_noise_of_the_given_std():
+    from bgr.tasks.perturbations import Perturbation, draw_encoder_error
+
+    rng = np.random.default_rng(0)
+    np.testing.assert_array_equal(draw_encoder_error(Perturbation(encoder_offset=0.02), 3, 2, rng), np.full((3, 2), 0.02))
+    err = draw_encoder_error(Perturbation(encoder_noise_std=0.01, encoder_offset=-0.5), 20000, 1, rng)
+    assert abs(err.mean() + 0.5) < 4 * 0.01 / np.sqrt(20000) and abs(err.std() - 0.01) < 3e-4
+
+
+def test_object_physics_is_declared_value_times_draw_times_perturbation():
+    from types import SimpleNamespace
+
+    from bgr.tasks.grasp_lift.randomization import object_physics
+
+    objs = [SimpleNamespace(mass=0.2, friction=0.8), SimpleNamespace(mass=1.0, friction=0.5)]
+    draw = SimpleNamespace(mass_factor=np.array([1.5, 0.5]), friction=np.array([1.0, 1.2]))
+    mass, friction = object_physics(objs, draw, mass_factor=2.0, friction_factor=0.5)
+    np.testing.assert_allclose(mass, [0.6, 1.0])
+    np.testing.assert_allclose(friction, [0.4, 0.3])

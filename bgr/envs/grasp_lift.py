@@ -40,9 +40,9 @@ from bgr.robot.spec import RobotSpec
 from bgr.scene import SceneSpec
 from bgr.tasks.grasp_lift import EpisodeDraw, Frame, GraspLiftConfig, ObjectDeck, draw_episodes, terminations
 from bgr.tasks.grasp_lift.placement import place_objects
-from bgr.tasks.grasp_lift.randomization import draw_disturbances, servo_gains
+from bgr.tasks.grasp_lift.randomization import draw_disturbances, object_physics, servo_gains
 from bgr.tasks.grasp_lift.rewards import total
-from bgr.tasks.perturbations import Perturbation
+from bgr.tasks.perturbations import Perturbation, delay_actions, draw_encoder_error
 from bgr.tasks.registry import Task, get_task
 
 OBS_KEYS = ("observation", "critic_observation", "student_observation")
@@ -308,13 +308,8 @@ class GraspLiftEnv(EnvBase):
     # ------------------------------------------------------------------ perturbed sensing
     def _draw_encoder_error(self, ids: np.ndarray) -> None:
         """New encoder errors (offset + N(0, std^2) per joint) for the readings of worlds `ids`."""
-        p = self.perturbation
-        if not p.encoder_error:
-            return
-        err = np.full((len(ids), self.n_hand), float(p.encoder_offset))
-        if p.encoder_noise_std > 0:
-            err += p.encoder_noise_std * self._noise_rng.standard_normal((len(ids), self.n_hand))
-        self.encoder_error[ids] = err
+        if self.perturbation.encoder_error:
+            self.encoder_error[ids] = draw_encoder_error(self.perturbation, len(ids), self.n_hand, self._noise_rng)
 
     def _hand_reading(self, hq: np.ndarray) -> np.ndarray:
         """The hand joint readings (N, n) the policy sees: the true ones plus the current encoder error."""
@@ -358,11 +353,8 @@ class GraspLiftEnv(EnvBase):
         self.object_scale[ids] = draw.object_scale
         objs = [self.scene.objects[i].scaled(s) for i, s in zip(draw.object_index, draw.object_scale)]
         pert = self.perturbation
-        # Factors of 1.0 (the nominal perturbation) leave every number bit-identical.
-        # Friction: the object's declared coefficient times the drawn factor (1.0 in evaluation).
-        mass_factor, friction = draw.mass_factor * pert.mass_factor, draw.friction * pert.friction_factor
-        friction = np.array([o.friction for o in objs]) * friction
-        be.set_object_mass(ids, np.array([o.mass for o in objs]) * mass_factor)
+        mass, friction = object_physics(objs, draw, pert.mass_factor, pert.friction_factor)
+        be.set_object_mass(ids, mass)
         be.set_object_friction(ids, friction)
         self.object_friction[ids] = friction
         place = place_objects(objs, draw.object_xy, draw.object_yaw, draw.palm_offset, self.table_z,
@@ -448,12 +440,9 @@ class GraspLiftEnv(EnvBase):
 
     def _delay(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Latency FIFO: push this step's action, return the one given k steps ago and whether it exists."""
-        if self.perturbation.latency_steps == 0:
-            return action, np.ones(self.num_envs, bool)
-        applied, valid = self.pending_actions[:, 0].copy(), self.pending_valid[:, 0].copy()
-        self.pending_actions = np.concatenate([self.pending_actions[:, 1:], action[:, None]], axis=1)
-        self.pending_valid = np.concatenate([self.pending_valid[:, 1:], np.ones((self.num_envs, 1), bool)], axis=1)
-        return applied, valid
+        applied, given, self.pending_actions, self.pending_valid = delay_actions(self.pending_actions,
+                                                                                 self.pending_valid, action)
+        return applied, given
 
     def fault_reason(self, env_id: int) -> str:
         """Why world `env_id` is faulted ('' if it is not): a non-finite policy action, or the engine's reason."""

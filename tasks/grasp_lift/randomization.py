@@ -177,6 +177,14 @@ def draw_episodes(rng: np.random.Generator, n: int, num_objects: int, cfg: Grasp
     )
 
 
+def object_physics(objs, draw: EpisodeDraw, mass_factor: float = 1.0,
+                   friction_factor: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """(mass (n,), friction (n,)) of the objects of n new episodes: each object's declared value times its drawn
+    factor times an evaluation perturbation's factor (factors of 1.0 leave every number bit-identical)."""
+    mass, friction = draw.mass_factor * mass_factor, draw.friction * friction_factor
+    return np.array([o.mass for o in objs]) * mass, np.array([o.friction for o in objs]) * friction
+
+
 def servo_gains(kp0: np.ndarray, kd0: np.ndarray, hand: slice, gain_factor: np.ndarray,
                 kp_factor: float = 1.0, kd_factor: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
     """Servo gains (n, nq) of n new episodes: the hand's kp times its drawn factor, kd times the factor's square
