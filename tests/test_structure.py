@@ -181,3 +181,16 @@ def test_the_step_pipeline_only_reaches_down():
                 wrong += [f"{name} -> {m}" for m in sorted(_reach(graph, name)) if m.startswith(banned)]
     assert checked > 20
     assert wrong == []
+
+
+def test_the_architecture_trace_matches_the_source():
+    """Every `file:line  source` row of docs/architecture.md's trace names a line that starts with that source."""
+    rows = re.findall(r"^(\S+\.py):(\d+)\s+(.+?)\s+#", (ROOT / "docs" / "architecture.md").read_text(), re.M)
+    assert len(rows) > 30
+    wrong = []
+    for path, line, text in rows:
+        source = (ROOT / path).read_text().splitlines()
+        n = int(line)
+        if not (0 < n <= len(source) and source[n - 1].strip().startswith(text.strip())):
+            wrong.append(f"{path}:{line}: expected {text.strip()!r}, found {source[n - 1].strip() if 0 < n <= len(source) else '(no line)'!r}")
+    assert wrong == []
