@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 from bgr.real.runtime.clock import CLOCKS
 from bgr.real.runtime.faults import FaultPlan
-from bgr.tasks.evaluation import EvalProtocol
+from bgr.tasks.grasp_lift.evaluation import EvalProtocol
 from bgr.tasks.grasp_lift import GraspLiftConfig
 from bgr.scene import TableSpec
 
