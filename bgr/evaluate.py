@@ -201,7 +201,9 @@ def _run_chunk(env: GraspLiftEnv, policy, plan: EpisodePlan, rows: np.ndarray, l
         tracker.update(env.episode.steps * dt, td["object_position"].numpy().astype(np.float64),
                        td["goal_position"].numpy().astype(np.float64), env.episode.z_rest,
                        td["lifting"].reshape(-1).numpy(), fault, td["terminated"].reshape(-1).numpy() & ~fault)
-        finished = monitors.finished if monitors is not None and monitors.decides else tracker.finished
+        finished = tracker.finished
+        if monitors is not None and monitors.decides:   # the module's goal ends it; so does a fault or a fall
+            finished = monitors.finished | tracker.fault | tracker.ended
         decided = np.flatnonzero(active & (finished | (env.episode.steps >= env.max_steps)))
         for i in decided:
             r = int(world_row[i])

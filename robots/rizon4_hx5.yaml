@@ -24,11 +24,16 @@ arm:
   damping: 0.0
   # Trajectory limits of the jerk-limited smoother (bgr.control.trajectory; docs/robot_yaml.md).
   # Velocity: the Rizon 4 data sheet (120, 120, 140, 140, 280, 280, 280 deg/s, = the URDF's
-  # <limit velocity>). Acceleration and jerk are not on the data sheet: conservative choices
-  # (0 -> 3 rad/s^2 in 0.1 s), well inside what the joints' torques allow at these inertias.
+  # <limit velocity>).
   max_velocity: [2.0944, 2.0944, 2.4435, 2.4435, 4.8869, 4.8869, 4.8869]   # rad/s
-  max_acceleration: 3.0      # rad/s^2
-  max_jerk: 30.0             # rad/s^3
+  # Acceleration and jerk are not on the data sheet. They must let the smoother follow the low-level
+  # controller's own moves: its palm twist brakes within linear_slowdown (5 cm at 0.3 m/s, a 0.17 s time
+  # constant), i.e. up to ARM_QD_MAX / 0.17 s = 9 rad/s^2 at the 1.5 rad/s joint bound; 10 rad/s^2, reached
+  # in 67 ms (less than a 84 ms policy step) at 150 rad/s^3. (3 rad/s^2 and 30 rad/s^3 lagged the command
+  # by up to 15 cm of palm travel and cost grasps of moved objects.) Well inside what the joints' torques
+  # allow: effort / (M_ii + armature) at home is 45 rad/s^2 (joint3) to 380 rad/s^2 (joint7) in MuJoCo.
+  max_acceleration: 10.0     # rad/s^2
+  max_jerk: 150.0            # rad/s^3
 
 hand:
   joints: [finger_r_joint1, finger_r_joint2, finger_r_joint3, finger_r_joint4,        # thumb

@@ -63,24 +63,64 @@ def test_scripted_source_serves_places_and_prefers_what_it_saw():
     np.testing.assert_array_equal(src.targets(inp).object, [[0.5, 0.0, 0.05], [0.61, 0.12, 0.2]])
 
 
-def test_pick_place_runs_its_phases_in_order_and_releases_over_the_place():
+def _carried_object(arm, src, est, floor=None):
+    """observe() hook of `run`: the source's camera sees the object top at the palm while the hand holds it
+    (reach offset 0), never below its pick height (the table); else where it was left."""
+    obj = est.copy()
+
+    def observe(k, palm):
+        held = arm.engaged & arm.lifting
+        obj[held] = palm[held, :3]
+        obj[:, 2] = np.maximum(obj[:, 2], est[:, 2])
+        if floor is not None:
+            palm[:, 2] = np.maximum(palm[:, 2], floor)
+        src.observe([0], obj)
+    return obj, observe
+
+
+def test_pick_place_runs_its_phases_in_order_and_sets_the_object_down_on_the_place():
     src = ScriptedTargetSource(1)
     src.set_place([0], [[0.40, 0.10, 0.05]])
-    pp = PickPlaceConfig(hold_s=0.5, release_s=0.3)
+    pp = PickPlaceConfig(hold_s=0.5, release_s=0.3, lower_speed=0.05)
     arm = PickPlaceArm(1, GEOM, src, pp)
     est = np.array([[0.55, 0.0, 0.05]])
-    cmds = run(arm, est, lambda engage: 0.9 if engage[0] else 0.1, 40)
+    obj, observe = _carried_object(arm, src, est)
+    dt = 0.1
+    cmds = run(arm, est, lambda engage: 0.9 if engage[0] else 0.1, 120, dt=dt, observe=observe)
     phases = [int(p[0]) for _, p in cmds]
     order = [ph for i, ph in enumerate(phases) if i == 0 or ph != phases[i - 1]]
     assert order == [int(p) for p in PickPlacePhase]
     engage = np.array([c.engage[0] for c, _ in cmds])
     released = np.array(phases) >= PickPlacePhase.RELEASE
-    assert not engage[released].any() and engage[np.array(phases) == PickPlacePhase.CARRY].all()
-    # The object was held at the estimate (palm offset 0), so the palm is set down over the place position,
-    # at the height it grasped at plus the clearance.
-    low = [c.palm_target[0] for c, p in cmds if p[0] == PickPlacePhase.LOWER][-1]
-    np.testing.assert_allclose(low[:3], [0.40, 0.10, 0.05 + pp.place_clearance], atol=1e-12)
+    assert not engage[released].any() and engage[np.isin(phases, (PickPlacePhase.CARRY, PickPlacePhase.SETTLE))].all()
+    # The object was held at the estimate (palm offset 0): it is let go over the place position, at the
+    # height it was picked at (the table stopped it), the palm no lower than one descent step below.
+    first_release = int(np.argmax(released))
+    at_release = cmds[first_release][0].palm_target[0]
+    np.testing.assert_allclose(at_release[:2], [0.40, 0.10], atol=1e-12)
+    assert 0.05 - pp.lower_speed * dt - 1e-12 <= at_release[2] <= 0.05 + pp.rest_tol
+    np.testing.assert_allclose(obj[0], [0.40, 0.10, 0.05], atol=1e-12)
+    # The hand stays closed and the palm still for settle_s after the touch-down.
+    settle = [c.palm_target[0] for c, p in cmds if p[0] == PickPlacePhase.SETTLE]
+    assert len(settle) >= round(pp.settle_s / dt) and np.ptp(np.array(settle), axis=0).max() == 0
     assert arm.done[0]
+
+
+def test_pick_place_sets_down_where_the_palm_is_blocked_without_a_camera():
+    src = ScriptedTargetSource(1)       # never observes: the object height says nothing, the palm's lag does
+    src.set_place([0], [[0.40, 0.10, 0.05]])
+    pp = PickPlaceConfig(hold_s=0.3, lower_speed=0.1, stall_lag=0.03)
+    arm = PickPlaceArm(1, GEOM, src, pp)
+    est = np.array([[0.55, 0.0, 0.05]])
+
+    def block(k, palm):                 # something 12 cm above the table stops the palm on the way down
+        if arm.phase[0] == PickPlacePhase.LOWER:
+            palm[:, 2] = np.maximum(palm[:, 2], 0.12)
+    cmds = run(arm, est, lambda engage: 0.9 if engage[0] else 0.1, 80, observe=block)
+    lowered = [c.palm_target[0, 2] for c, p in cmds if p[0] == PickPlacePhase.LOWER]
+    settle = [c.palm_target[0] for c, p in cmds if p[0] == PickPlacePhase.SETTLE]
+    assert settle and settle[0][2] == pytest.approx(0.12)           # held where it was blocked
+    assert 0.12 - lowered[-1] <= pp.stall_lag + pp.lower_speed * 0.1 + 1e-12
 
 
 def test_pick_place_goes_back_to_the_grasp_when_the_score_drops():

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from bgr.arm.interface import ArmCommand
-from bgr.control.lowlevel import LowLevelConfig, LowLevelController
+from bgr.control.lowlevel import LowLevelConfig, LowLevelController, smooth_sequence
 from bgr.control.trajectory import ArmMotionLimits, JointSmoother
 from bgr.geometry import mat_to_pose
 from bgr.kinematics import palm_chain
@@ -83,3 +83,29 @@ def test_smoothed_commands_respect_the_yaml_limits_and_reach_the_unsmoothed_comm
         assert (d <= bound * (1 + 1e-6) + 1e-9).all(), f"derivative {k} above its limit"
     np.testing.assert_allclose(q[:, -1], q_r[:, -1], atol=1e-6)        # converged to the DLS command
     np.testing.assert_array_equal(smooth.q_cmd, raw.q_cmd)             # IK state is the unsmoothed command
+
+
+def test_smoothed_command_trails_a_ramp_by_the_stopping_distance_and_never_passes_a_halt():
+    """The low-level controller's smoothing plans to stop at the latest command: behind a command ramping at v it
+    settles the closed-form jerk-limited stopping distance v^2 / 2a + v a / 2j behind, and when the command
+    halts it comes to rest on it without passing it (a smoother told to pass it at its speed overshoots)."""
+    spec = load_robot("default")
+    lim = ArmMotionLimits.from_spec(spec)
+    a, j, dt, v = float(lim.max_acceleration[0]), float(lim.max_jerk[0]), 0.004, 0.5
+    home = np.asarray(spec.arm_home, dtype=float)
+    t = dt * np.arange(1, 301)                                    # 1.2 s ramp of joint 1, then 0.8 s halted
+    ramp = np.minimum(t, 0.6) * v
+    q = np.tile(home, (1, len(t), 1))
+    q[0, :, 0] += ramp
+    qd = np.zeros_like(q)
+    qd[0, :, 0] = np.where(t <= 0.6, v, 0.0)
+    sm = JointSmoother(lim, 1, dt, synchronized=False)
+    sm.reset(None, home[None])
+    out, _ = smooth_sequence(sm, q, qd)
+    gap = q[0, :, 0] - out[0, :, 0]
+    stop = v ** 2 / (2 * a) + v * a / (2 * j)
+    steady = (t > 0.4) & (t <= 0.6)
+    np.testing.assert_allclose(gap[steady], stop, atol=v * dt)     # within one physics step of command travel
+    assert out[0, :, 0].max() <= home[0] + 0.6 * v + 1e-9          # never past the halt
+    assert out[0, -1, 0] == pytest.approx(home[0] + 0.6 * v, abs=1e-9)
+    np.testing.assert_allclose(out[0, :, 1:], np.tile(home[1:], (len(t), 1)), atol=1e-12)

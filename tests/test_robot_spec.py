@@ -263,8 +263,8 @@ def test_collision_exclude_pairs_are_read_and_checked(tmp_path):
 def test_arm_motion_limits_are_read_defaulted_and_checked(tmp_path):
     spec = load_robot(DEFAULT_YAML)
     np.testing.assert_allclose(spec.arm_max_velocity, np.radians([120, 120, 140, 140, 280, 280, 280]), atol=1e-4)
-    np.testing.assert_array_equal(spec.arm_max_acceleration, np.full(7, 3.0))
-    np.testing.assert_array_equal(spec.arm_max_jerk, np.full(7, 30.0))
+    np.testing.assert_array_equal(spec.arm_max_acceleration, np.full(7, 10.0))
+    np.testing.assert_array_equal(spec.arm_max_jerk, np.full(7, 150.0))
     # Absent: velocity from the URDF <limit velocity>, acceleration and jerk None.
     bare = load_robot(write(tmp_path, edited(arm__max_velocity=None, arm__max_acceleration=None,
                                              arm__max_jerk=None)))

@@ -73,9 +73,10 @@ class PickPlacePhase(IntEnum):
     LIFT = 1
     CARRY = 2
     LOWER = 3
-    RELEASE = 4
-    RETREAT = 5
-    DONE = 6
+    SETTLE = 4
+    RELEASE = 5
+    RETREAT = 6
+    DONE = 7
 
 
 @dataclass(frozen=True)
@@ -83,34 +84,41 @@ class PickPlaceConfig:
     """Timing and tolerances of pick-and-place (SI units).
 
     hold_s: time held at the lift pose before carrying (2 s: the protocol's hold, so the usual
-    grasp figures apply); arrive_tol: palm distance (m) that ends CARRY and RETREAT; lower_tol and
-    lower_timeout_s end LOWER; place_clearance: the object is set down this far above where it was
-    picked (m); release_s: open hand (g = 0) this long before retreating.
+    grasp figures apply); arrive_tol: palm distance (m) that ends CARRY and RETREAT.
+    Set-down: LOWER moves the palm target down from the carry pose at lower_speed (m/s), at most
+    lower_depth below the grasp height, and ends when the object is down (the source sees it within
+    rest_tol of the height it was picked at, once it has seen it lifted; or the palm lags the target by
+    stall_lag: the table holds it) or after lower_timeout_s; SETTLE then holds the palm where it stopped, closed, for
+    settle_s (the carried object stops swinging), and RELEASE opens the hand (g = 0) for release_s.
     """
 
     hold_s: float = 2.0
     arrive_tol: float = 0.02
-    lower_tol: float = 0.01
-    lower_timeout_s: float = 3.0
-    place_clearance: float = 0.01
+    lower_speed: float = 0.05
+    lower_depth: float = 0.03
+    rest_tol: float = 0.004
+    stall_lag: float = 0.03
+    lower_timeout_s: float = 6.0
+    settle_s: float = 0.4
     release_s: float = 0.8
 
     def __post_init__(self) -> None:
-        for name in ("hold_s", "place_clearance", "release_s"):
+        for name in ("hold_s", "lower_depth", "settle_s", "release_s"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"PickPlaceConfig.{name}: must be >= 0, got {getattr(self, name)}")
-        for name in ("arrive_tol", "lower_tol", "lower_timeout_s"):
+        for name in ("arrive_tol", "lower_speed", "rest_tol", "stall_lag", "lower_timeout_s"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"PickPlaceConfig.{name}: must be > 0, got {getattr(self, name)}")
 
 
 class PickPlaceArm(_PhasedArm):
-    """Reach, engage, lift when the score says held, carry to the source's place position, lower, release, retreat.
+    """Reach, engage, lift when the score says held, carry to the source's place position, set down, release, retreat.
 
     The grip offset (palm minus object, horizontal) is read from the source when the hold ends; the carry
-    target puts the object over the place position with that offset, and LOWER brings the palm back to the
-    height it grasped at (+ place_clearance). A score below gamma_lo while lifted sends the arm back to
-    the grasp pose (re-grasp).
+    target puts the object over the place position with that offset. The set-down descends slowly until
+    the object is on the table (seen back at its pick height, or the palm blocked), holds still, and only
+    then opens the hand, so the object is neither dropped nor let go while swinging. A score below
+    gamma_lo while lifted sends the arm back to the grasp pose (re-grasp).
     """
 
     DONE = int(PickPlacePhase.DONE)
@@ -121,21 +129,29 @@ class PickPlaceArm(_PhasedArm):
         if not isinstance(source, TargetSource):
             raise TypeError(f"PickPlaceArm(source): expected a TargetSource, got {type(source).__name__}")
         self.source, self.pp = source, config
-        self.grip = np.zeros((self.num_envs, 2))     # palm - object (x, y) when the carry began
+        N = self.num_envs
+        self.grip = np.zeros((N, 2))              # palm - object (x, y) when the carry began
+        self.pick_z = np.full(N, np.nan)          # the source's object height when the hand engaged (at rest)
+        self.set_pose = np.full((N, 7), np.nan)   # where the palm stopped when the object touched down
+        self.seen_up = np.zeros(N, dtype=bool)    # the source has seen the object above its pick height
 
     @property
     def lifting(self) -> np.ndarray:
-        return np.isin(self.phase, (PickPlacePhase.LIFT, PickPlacePhase.CARRY, PickPlacePhase.LOWER))
+        return np.isin(self.phase, (PickPlacePhase.LIFT, PickPlacePhase.CARRY, PickPlacePhase.LOWER,
+                                    PickPlacePhase.SETTLE))
 
     def reset(self, env_ids, arm_input: ArmInput) -> None:
         super().reset(env_ids, arm_input)
-        self.grip[self._env_ids(env_ids)] = 0.0
+        ids = self._env_ids(env_ids)
+        self.grip[ids], self.pick_z[ids], self.set_pose[ids], self.seen_up[ids] = 0.0, np.nan, np.nan, False
 
     def act(self, arm_input: ArmInput) -> ArmCommand:
         self._check(arm_input)
         P, g, pp = PickPlacePhase, self.config, self.pp
         goals = self.source.targets(arm_input)
+        was_engaged = self.engaged.copy()
         reach = self._update_engage(arm_input)
+        self.pick_z = np.where(self.engaged & ~was_engaged, goals.object[:, 2], self.pick_z)
         lift = self.lift_target(reach)
         t, s, ph = self._in_phase(arm_input), arm_input.score, self.phase
         self._enter(self.engaged & (ph == P.REACH) & (s > g.gamma_hi), P.LIFT, arm_input)
@@ -145,18 +161,28 @@ class PickPlaceArm(_PhasedArm):
         self._enter(carry, P.CARRY, arm_input)
         place_high = lift.copy()
         place_high[:, :2] = goals.place[:, :2] + self.grip
-        place_low = place_high.copy()
-        place_low[:, 2] = reach[:, 2] + pp.place_clearance
         self._enter((ph == P.CARRY) & (s >= g.gamma_lo) & _near(arm_input, place_high, pp.arrive_tol), P.LOWER,
                     arm_input)
-        self._enter((ph == P.LOWER) & (_near(arm_input, place_low, pp.lower_tol) | (t >= pp.lower_timeout_s)),
-                    P.RELEASE, arm_input)
+        ph, t = self.phase, self._in_phase(arm_input)
+        lowering = place_high.copy()
+        lowering[:, 2] = np.maximum(place_high[:, 2] - pp.lower_speed * t, reach[:, 2] - pp.lower_depth)
+        with np.errstate(invalid="ignore"):
+            self.seen_up |= self.lifting & (goals.object[:, 2] > self.pick_z + 2 * pp.rest_tol)
+            down = self.seen_up & (goals.object[:, 2] < self.pick_z + pp.rest_tol) | \
+                (arm_input.palm_pose[:, 2] - lowering[:, 2] > pp.stall_lag)
+        touched = (ph == P.LOWER) & (down | (t >= pp.lower_timeout_s))
+        self.set_pose = np.where(touched[:, None], np.concatenate([arm_input.palm_pose[:, :3], lowering[:, 3:]], axis=1),
+                                 self.set_pose)
+        self._enter(touched, P.SETTLE, arm_input)
+        self._enter((ph == P.SETTLE) & (t >= pp.settle_s), P.RELEASE, arm_input)
         self._enter((ph == P.RELEASE) & (t >= pp.release_s), P.RETREAT, arm_input)
-        self._enter((ph == P.RETREAT) & _near(arm_input, place_high, pp.arrive_tol), P.DONE, arm_input)
+        retreat = self.set_pose.copy()
+        retreat[:, 2] = place_high[:, 2]
+        self._enter((ph == P.RETREAT) & _near(arm_input, retreat, pp.arrive_tol), P.DONE, arm_input)
         ph = self.phase
-        target = np.select([c[:, None] for c in (ph == P.REACH, ph == P.LIFT, ph == P.CARRY,
-                                                  (ph == P.LOWER) | (ph == P.RELEASE))],
-                           [reach, lift, place_high, place_low], place_high)
+        target = np.select([c[:, None] for c in (ph == P.REACH, ph == P.LIFT, ph == P.CARRY, ph == P.LOWER,
+                                                  (ph == P.SETTLE) | (ph == P.RELEASE))],
+                           [reach, lift, place_high, lowering, self.set_pose], retreat)
         return ArmCommand(palm_target=target, engage=self.engaged & (ph < P.RELEASE))
 
 

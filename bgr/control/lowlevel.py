@@ -7,9 +7,9 @@ integrated from the previous hand command), for the T physics steps until the ne
 The PD servo of Eq. 5 (bgr.control.pd) tracks these commands inside the backend.
 
 With a `JointSmoother` (bgr.control.trajectory, Ruckig) the arm's command sequence is smoothed in
-joint space: the DLS/QP command, integrated as without smoothing, is the target (position and
-velocity) that the smoother re-targets at every physics step, and the jerk-limited output goes to
-the servos. The IK and the QP keep linearising at their own (unsmoothed) command, so smoothing adds
+joint space: the DLS/QP command, integrated as without smoothing, is the position the smoother
+re-targets at every physics step (to arrive at rest: see smooth_sequence), and the jerk-limited
+output goes to the servos. The IK and the QP keep linearising at their own (unsmoothed) command, so smoothing adds
 a bounded lag and never changes what they solve; without a smoother nothing changes.
 """
 
@@ -232,9 +232,16 @@ class LowLevelController:
 
 
 def smooth_sequence(smoother: "JointSmoother", q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The smoother's output (N, T, n) positions and velocities, re-targeted at (q[:, k], qd[:, k]) every step."""
+    """The smoother's output (N, T, n) positions and velocities, re-targeted at q[:, k] every step, to arrive at rest.
+
+    Not at the command's velocity qd[:, k]: the command's velocity jumps at every policy step (a stop, a
+    reversal when the target moves), and a smoother that planned to pass the command at its speed has no
+    room left to brake when it does, so it overshoots by v^2 / 2a and lags far behind (14.6 cm of palm on a
+    re-targeted reach at 3 rad/s^2). Planning to stop at the latest command keeps every stop reachable:
+    the output never passes a command that halts (tests/test_arm_scenes.py).
+    """
     out_q, out_qd = np.empty_like(q), np.empty_like(qd)
     for k in range(q.shape[1]):
-        out_q[:, k] = smoother.step(q[:, k], qd[:, k])
+        out_q[:, k] = smoother.step(q[:, k])
         out_qd[:, k] = smoother.velocity
     return out_q, out_qd
