@@ -280,13 +280,22 @@ class ArmMonitors:
         return out
 
 
+def task_goal(setup: ArmEval) -> str:
+    """What task_success means for this module, in words (the results tell it from the grasp protocol's figure)."""
+    if setup.arm == "pick-place":
+        return f"placed: object within {100 * setup.place_radius:.0f} cm of the place position, at rest, hand released"
+    if setup.arm == "lightbulb":
+        return f">= {setup.lightbulb.repetitions} consecutive rotations (bulb turned >= {setup.min_fraction:g} of each stroke)"
+    return "the grasp protocol's success (lifted into the goal region and held)"
+
+
 def arm_figures(outcomes: list[dict], setup: ArmEval) -> dict:
     """Summary figures of the arm side over fault-free episodes: task success, contacts, jerk, module extras."""
     valid = [o for o in outcomes if not o["physics_fault"]]
     n = max(len(valid), 1)
     jerk = [o["peak_arm_jerk"] for o in valid]
     out = {"arm_module": setup.arm, "arm_controller": setup.arm_controller, "scene": setup.scene,
-           "arm_smoothing": setup.smoothed,
+           "arm_smoothing": setup.smoothed, "task_goal": task_goal(setup),
            "task_success": sum(o["task_success"] for o in valid) / n,
            "arm_obstacle_contact_rate": sum(o["arm_obstacle_contact"] for o in valid) / n,
            "arm_obstacle_contact_steps_mean": float(np.mean([o["arm_obstacle_contact_steps"] for o in valid])) if valid else 0.0,

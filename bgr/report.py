@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from bgr.io import atomic_write_bytes, atomic_write_json, atomic_write_text
-from bgr.tasks.evaluation import arm_rows, fault_breakdown
+from bgr.tasks.evaluation import arm_rows, fault_breakdown, grasped_label
 
 FIGSIZE = (6.4, 4.8)     # inches; at DPI the PNGs are 640 x 480 pixels
 DPI = 100
@@ -127,7 +127,7 @@ def report_markdown(s: dict, figures: list[str]) -> str:
     tth = s["time_to_hold_s"]
     lines = [f"# Evaluation: {s['policy']} ({s.get('task', 'static')}) on {s['backend']}", "",
              "| figure | value |", "|---|---|",
-             f"| objects grasped | {_pct(s['objects_grasped'])} |",
+             f"| {grasped_label(s)} | {_pct(s['objects_grasped'])} |",
              f"| per-attempt success | {_pct(s['per_attempt_success'])} ({s['attempts']} attempts) |",
              f"| mean time to hold | {'n/a' if tth is None else f'{tth:.2f} s'} |",
              f"| re-grasps per episode | {s.get('regrasps_mean', 0.0):.2f} "

@@ -159,12 +159,19 @@ def summarize(outcomes: list[EpisodeOutcome]) -> dict:
     }
 
 
+def grasped_label(summary: dict) -> str:
+    """'objects grasped', marked as the grasp protocol's figure where an arm module has a goal of its own."""
+    a = summary.get("arm_eval") or {}
+    own = a.get("arm_module") in ("pick-place", "lightbulb")
+    return "objects grasped (grasp protocol, not the module's goal)" if own else "objects grasped"
+
+
 def format_table(summary: dict, title: str) -> str:
     """A small fixed-width table of the headline figures."""
     tth = summary["time_to_hold_s"]
     rows = [
         ("episodes", f"{summary['episodes']}"),
-        ("objects grasped", f"{100 * summary['objects_grasped']:.1f} %"),
+        (grasped_label(summary), f"{100 * summary['objects_grasped']:.1f} %"),
         ("per-attempt success", f"{100 * summary['per_attempt_success']:.1f} %  ({summary['attempts']} attempts)"),
         ("mean time to hold", "n/a" if tth is None else f"{tth:.2f} s"),
         ("re-grasps per episode", f"{summary.get('regrasps_mean', 0.0):.2f}  "
@@ -185,7 +192,7 @@ def arm_rows(summary: dict) -> list[tuple[str, str]]:
         return []
     rows = [("arm module", f"{a['arm_module']}, {a['arm_controller']} controller, scene {a['scene']}, "
                            f"{'Ruckig-smoothed' if a['arm_smoothing'] else 'unsmoothed'}"),
-            ("task success", f"{100 * a['task_success']:.1f} %")]
+            ("task success", f"{100 * a['task_success']:.1f} %" + (f"  ({a['task_goal']})" if a.get("task_goal") else ""))]
     if "placed" in a:
         err = a.get("place_error_m_median")
         rows.append(("placed", f"{100 * a['placed']:.1f} %" + ("" if err is None else

@@ -83,8 +83,9 @@ class PickPlacePhase(IntEnum):
 class PickPlaceConfig:
     """Timing and tolerances of pick-and-place (SI units).
 
-    hold_s: time held at the lift pose before carrying (2 s: the protocol's hold, so the usual
-    grasp figures apply); arrive_tol: palm distance (m) that ends CARRY and RETREAT.
+    hold_s: time held at the lift pose (from when the palm arrived there) before carrying (2 s: the
+    protocol's hold, so its objects-grasped figure applies); arrive_tol: palm distance (m) that counts as
+    arrived at the lift pose and ends CARRY and RETREAT.
     Set-down: LOWER moves the palm target down from the carry pose at lower_speed (m/s), at most
     lower_depth below the grasp height, and ends when the object is down (the source sees it within
     rest_tol of the height it was picked at, once it has seen it lifted; or the palm lags the target by
@@ -134,6 +135,7 @@ class PickPlaceArm(_PhasedArm):
         self.pick_z = np.full(N, np.nan)          # the source's object height when the hand engaged (at rest)
         self.set_pose = np.full((N, 7), np.nan)   # where the palm stopped when the object touched down
         self.seen_up = np.zeros(N, dtype=bool)    # the source has seen the object above its pick height
+        self.held_since = np.full(N, np.nan)      # when the palm arrived at the lift pose (NaN: not there)
 
     @property
     def lifting(self) -> np.ndarray:
@@ -144,6 +146,7 @@ class PickPlaceArm(_PhasedArm):
         super().reset(env_ids, arm_input)
         ids = self._env_ids(env_ids)
         self.grip[ids], self.pick_z[ids], self.set_pose[ids], self.seen_up[ids] = 0.0, np.nan, np.nan, False
+        self.held_since[ids] = np.nan
 
     def act(self, arm_input: ArmInput) -> ArmCommand:
         self._check(arm_input)
@@ -156,7 +159,11 @@ class PickPlaceArm(_PhasedArm):
         t, s, ph = self._in_phase(arm_input), arm_input.score, self.phase
         self._enter(self.engaged & (ph == P.REACH) & (s > g.gamma_hi), P.LIFT, arm_input)
         self._enter(np.isin(ph, (P.LIFT, P.CARRY)) & (s < g.gamma_lo), P.REACH, arm_input)
-        carry = (ph == P.LIFT) & (s >= g.gamma_lo) & (t >= pp.hold_s)
+        at_lift = (self.phase == P.LIFT) & _near(arm_input, lift, pp.arrive_tol)
+        self.held_since = np.where(at_lift, np.where(np.isnan(self.held_since), arm_input.time, self.held_since),
+                                   np.nan)
+        with np.errstate(invalid="ignore"):
+            carry = at_lift & (s >= g.gamma_lo) & (arm_input.time - self.held_since >= pp.hold_s)
         self.grip = np.where(carry[:, None], arm_input.palm_pose[:, :2] - goals.object[:, :2], self.grip)
         self._enter(carry, P.CARRY, arm_input)
         place_high = lift.copy()
