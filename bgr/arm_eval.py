@@ -132,7 +132,8 @@ class ContactMonitor:
 
 
 class PlaceMonitor:
-    """Pick-and-place outcome per world, decided `settle_s` after the arm module reports DONE."""
+    """Pick-and-place outcome per world, decided `settle_s` after the arm module reports DONE; also where the
+    object was when the hand first let go (release_error_m: set down on target, or moved by the release)."""
 
     def __init__(self, num_envs: int, radius: float, settle_s: float = 0.5):
         self.radius, self.settle_s = radius, settle_s
@@ -140,18 +141,25 @@ class PlaceMonitor:
         self.done_at = np.full(num_envs, np.nan)
         self.error = np.full(num_envs, np.nan)
         self.released = np.zeros(num_envs, dtype=bool)
+        self.was_engaged = np.zeros(num_envs, dtype=bool)
+        self.release_error = np.full(num_envs, np.nan)   # object-to-place distance the step before the hand let go
         self.t = np.zeros(num_envs)
 
     def reset(self, ids, place: np.ndarray) -> None:
         ids = np.asarray(ids, dtype=int)
         self.place[ids], self.done_at[ids], self.error[ids], self.released[ids] = place, np.nan, np.nan, False
+        self.was_engaged[ids], self.release_error[ids] = False, np.nan
 
     def update(self, t: np.ndarray, object_pos: np.ndarray, engage: np.ndarray, done: np.ndarray,
                active: np.ndarray) -> None:
         self.t = t
         self.done_at = np.where(active & done & np.isnan(self.done_at), t, self.done_at)
+        held_at = self.error                  # where the object was at the last step (still held if engaged)
         self.error = np.where(active, np.linalg.norm(object_pos - self.place, axis=1), self.error)
         self.released = np.where(active, ~engage, self.released)
+        let_go = active & self.was_engaged & ~engage & np.isnan(self.release_error)
+        self.release_error = np.where(let_go, held_at, self.release_error)
+        self.was_engaged = np.where(active, engage, self.was_engaged)
 
     @property
     def finished(self) -> np.ndarray:
@@ -161,6 +169,7 @@ class PlaceMonitor:
     def record(self, i: int) -> dict:
         placed = bool(self.released[i] and self.error[i] < self.radius and not np.isnan(self.done_at[i]))
         return {"task_success": placed, "placed": placed, "place_error_m": float(self.error[i]),
+                "release_error_m": float(self.release_error[i]),
                 "released": bool(self.released[i]), "place": self.place[i].tolist()}
 
 
@@ -305,6 +314,9 @@ def arm_figures(outcomes: list[dict], setup: ArmEval) -> dict:
         err = [o["place_error_m"] for o in valid if np.isfinite(o["place_error_m"])]
         out["placed"] = out["task_success"]
         out["place_error_m_median"] = float(np.median(err)) if err else None
+        rel = [o["release_error_m"] for o in valid if np.isfinite(o.get("release_error_m", np.nan))]
+        out["release_error_m_median"] = float(np.median(rel)) if rel else None
+        out["within_radius_at_release"] = sum(r < setup.place_radius for r in rel) / n
     if setup.arm == "lightbulb":
         out["rotations_completed_mean"] = float(np.mean([o["rotations_completed"] for o in valid])) if valid else 0.0
         out["consecutive_rotations_min_required"] = setup.lightbulb.repetitions

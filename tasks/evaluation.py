@@ -197,6 +197,9 @@ def arm_rows(summary: dict) -> list[tuple[str, str]]:
         err = a.get("place_error_m_median")
         rows.append(("placed", f"{100 * a['placed']:.1f} %" + ("" if err is None else
                                                                  f"  (median error {100 * err:.1f} cm)")))
+        if a.get("release_error_m_median") is not None:
+            rows.append(("within 3 cm when the hand let go", f"{100 * a['within_radius_at_release']:.1f} %  "
+                         f"(median {100 * a['release_error_m_median']:.1f} cm)"))
     jerk = a.get("peak_arm_jerk") or {}
     if jerk.get("median") is not None:
         rows.append(("peak arm jerk", f"median {jerk['median']:.1f}, max {jerk['max']:.1f} rad/s^3"))

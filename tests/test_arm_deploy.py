@@ -201,6 +201,19 @@ def test_place_monitor_needs_release_rest_within_radius_and_settling():
     assert mon.record(0)["placed"] and not mon.record(1)["placed"]
 
 
+def test_place_monitor_records_where_the_object_was_when_the_hand_let_go():
+    mon = PlaceMonitor(1, radius=0.03)
+    mon.reset([0], np.array([[0.4, 0.1, 0.02]]))
+    on = np.array([True])
+    steps = [(0.0, [0.3, 0.1, 0.2], True), (0.1, [0.41, 0.1, 0.02], True),     # carried, set down 1 cm off
+             (0.2, [0.45, 0.1, 0.02], False), (0.3, [0.48, 0.1, 0.02], False)]  # let go: pushed away
+    for t, pos, engage in steps:
+        mon.update(np.full(1, t), np.array([pos]), np.array([engage]), np.array([False]), on)
+    rec = mon.record(0)
+    assert rec["release_error_m"] == pytest.approx(0.01)       # the last step in the hand: set down 1 cm off
+    assert rec["place_error_m"] == pytest.approx(0.08)
+
+
 def test_obstacle_draw_stays_within_the_jitter_of_its_offsets():
     layout = ObstacleLayout()
     rng = np.random.default_rng(0)
