@@ -59,6 +59,18 @@ def test_socket_brakes_a_spinning_bulb_at_torque_over_inertia_and_holds_it_seate
         be.close()
 
 
+def test_socket_carries_the_bulb_without_sinking():
+    """The socket holds the bulb against its weight (hold_force 200 N >> 0.8 N): seated, it stays where it is."""
+    be = make_backend("mujoco", SceneSpec(robot=None, objects=(BULB,), socket=SocketSpec()), 1)
+    try:
+        p0, _ = be.object_state()
+        be.step(np.zeros((1, 500, 0)), np.zeros((1, 500, 0)))           # 2 s
+        p1, _ = be.object_state()
+        assert np.abs(p1[0, :3] - p0[0, :3]).max() < 5e-4
+    finally:
+        be.close()
+
+
 def test_smoothed_commands_respect_the_yaml_limits_and_reach_the_unsmoothed_command():
     spec = load_robot("default")
     chain = palm_chain(spec)

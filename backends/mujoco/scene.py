@@ -297,6 +297,13 @@ def _add_obstacles(spec: mujoco.MjSpec, scene: SceneSpec) -> None:
                 intprm=[1 << int(mujoco.mjtConDataField.mjCONDATA_FOUND), 0, 1])
 
 
+# Impedance of the socket's frictionloss constraints. MuJoCo's frictionloss is soft: under a load far below
+# the limit it still gives way at a rate set by the impedance, and with the default (0.9, 0.95) the
+# bulb, which only the socket carries, sank under its own weight at 1 cm/s (2 cm in 2 s; 5 cm over a
+# lightbulb episode, out of the hand's reach). At 0.9999 it moves 0.02 mm in 2 s.
+SOCKET_IMPEDANCE = (0.9999, 0.9999)
+
+
 def socket_frictionloss(scene: SceneSpec) -> np.ndarray | None:
     """Frictionloss (6,) of the object's free-joint dofs that make the socket, None without one."""
     s = scene.socket
@@ -405,6 +412,7 @@ def _checked(model: mujoco.MjModel, scene: SceneSpec) -> mujoco.MjModel:
     if loss is not None:
         dof = int(model.jnt_dofadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, OBJECT_JOINT)])
         model.dof_frictionloss[dof:dof + 6] = loss
+        model.dof_solimp[dof:dof + 6, :2] = SOCKET_IMPEDANCE
     return model
 
 
