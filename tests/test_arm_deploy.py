@@ -234,3 +234,19 @@ def test_arm_eval_refuses_what_it_cannot_run():
     with pytest.raises(ValueError, match="Ruckig"):
         ArmEval(arm="pick-place", smooth_arm=False)
     assert ArmEval(arm="track").smoothed and not ArmEval(arm="fsm").smoothed and ArmEval(smooth_arm=True).smoothed
+
+
+def test_results_tell_the_modules_goal_from_the_grasp_protocol():
+    from bgr.arm_eval import task_goal
+    from bgr.tasks.evaluation import arm_rows, grasped_label
+    pp = ArmEval("pick-place")
+    assert "3 cm" in task_goal(pp) and "released" in task_goal(pp)
+    summary = {"arm_eval": {"arm_module": "pick-place", "arm_controller": "dls", "scene": "table",
+                            "arm_smoothing": True, "task_success": 0.5, "task_goal": task_goal(pp), "placed": 0.5,
+                            "place_error_m_median": 0.04, "within_radius_at_release": 0.9,
+                            "release_error_m_median": 0.01, "arm_obstacle_contact_rate": 0.0}}
+    assert grasped_label(summary) == "objects grasped (grasp protocol, not the module's goal)"
+    rows = dict(arm_rows(summary))
+    assert task_goal(pp) in rows["task success"] and rows["within 3 cm when the hand let go"].startswith("90.0 %")
+    summary["arm_eval"]["arm_module"] = "track"
+    assert grasped_label(summary) == "objects grasped"
