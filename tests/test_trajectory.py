@@ -97,7 +97,9 @@ def test_retargeting_mid_motion_is_continuous_in_position_velocity_and_accelerat
     sm = JointSmoother(lim, 1, DT)
     sm.reset(None, q0)
     a_target, b_target = q0 + 0.8, q0 - 0.4
-    for _ in range(60):                      # 0.3 s toward A: accelerating hard, jerk-limited
+    # Toward A until the acceleration has saturated but the velocity has not: mid-motion, accelerating hard.
+    t_accel = float((lim.max_acceleration / lim.max_jerk).max()) + 0.25 * float((lim.max_velocity / lim.max_acceleration).min())
+    for _ in range(int(round(t_accel / DT))):
         sm.step(a_target)
     before = [sm.position, sm.velocity, sm.acceleration]
     assert np.abs(before[1]).min() > 0.1 and np.abs(before[2]).min() > 0.5    # really mid-motion
