@@ -35,7 +35,7 @@ from bgr.provenance import report_path
 from bgr.robot.loader import load_robot
 from bgr.robot.spec import RobotSpec
 from bgr.tasks.evaluation import EpisodeOutcome, EpisodeTracker, EvalProtocol, protocol_dict, summarize
-from bgr.tasks.grasp_lift import EpisodeDraw, GraspLiftConfig, Randomization, draw_episodes
+from bgr.tasks.grasp_lift import EpisodeDraw, GraspLiftConfig, Randomization, draw_episodes, with_workspace
 from bgr.tasks.perturbations import Perturbation
 from bgr.tasks.protocols import (DynamicProtocol, EpisodePlan, TASKS, WorkspaceGrid, chunks, draw_move, dynamic_objects,
                                  episode_rng, static_plan, workspace_figures, workspace_plan)
@@ -274,7 +274,7 @@ def evaluate(backend: str, robot: str | RobotSpec = "default", policy: str = "sc
     label, specs = resolve_objects(objects)
     if setup is not None and setup.choice.objects is not None:
         label = setup.scene
-    method = make_method(policy, spec, evaluation_config(protocol), "timer" if arm == "timer" else None)
+    method = make_method(policy, spec, with_workspace(evaluation_config(protocol), spec.workspace), "timer" if arm == "timer" else None)
     cfg = method.config
     if task == "dynamic":
         specs = dynamic_objects(label, specs, dynamic.num_objects)

@@ -94,6 +94,13 @@ def parse_spawn(text: str) -> tuple[tuple[float, float], tuple[float, float]]:
     return (v[0], v[1]), (v[2], v[3])
 
 
+def with_workspace(cfg: "GraspLiftConfig", workspace) -> "GraspLiftConfig":
+    """The task with a robot's own spawn box (its YAML's `workspace:`, a WorkspaceSpec; None: unchanged)."""
+    if workspace is None:
+        return cfg
+    return replace(cfg, spawn_x=tuple(workspace.spawn_x), spawn_y=tuple(workspace.spawn_y))
+
+
 @dataclass(frozen=True)
 class GraspLiftConfig:
     """Everything that defines the task apart from the robot and the objects."""

@@ -11,7 +11,8 @@ from bgr.errors import UsageError
 from bgr.learn.ppo import PPOConfig
 from bgr.learn.train import TeacherRunConfig, check_beta, train_teacher
 from bgr.objects.library import object_mixture
-from bgr.tasks.grasp_lift import GraspLiftConfig, parse_randomization, parse_spawn
+from bgr.robot.loader import load_robot
+from bgr.tasks.grasp_lift import GraspLiftConfig, parse_randomization, parse_spawn, with_workspace
 
 
 def register(sub) -> None:
@@ -63,7 +64,8 @@ def teacher_config(ns):
         overrides["critic_warmup_iterations"] = warmup
     if overrides:
         ppo = replace(ppo, **overrides)
-    task = GraspLiftConfig()
+    # The robot YAML's workspace spawn box, --spawn over it.
+    task = with_workspace(GraspLiftConfig(), load_robot(ns.robot, asset_dir=ns.asset_dir).workspace)
     if ns.beta is not None:
         task = replace(task, beta=check_beta(ns.beta))
     if ns.randomize:

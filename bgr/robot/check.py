@@ -15,7 +15,7 @@ from bgr.backends import available_backends, make_backend
 from bgr.backends.base import SelfContact
 from bgr.robot.clearance import FOLLOW, clearances
 from bgr.robot.dynamics import critical_kd, damping_ratios, mass_matrix
-from bgr.robot.home import palm_pose_at, pose_errors, reference_palm_pose
+from bgr.robot.home import palm_pose_at, pose_errors, task_palm_pose
 from bgr.robot.spec import RobotSpec
 from bgr.robot.urdf import matrix_to_rpy
 from bgr.objects.spec import ObjectSpec
@@ -50,13 +50,15 @@ def engine_self_contacts(spec: RobotSpec, engine: str) -> tuple[SelfContact, ...
 
 
 def _palm(report: CheckReport, spec: RobotSpec) -> None:
-    T, ref = palm_pose_at(spec), reference_palm_pose()
+    T, ref = palm_pose_at(spec), task_palm_pose(spec)
+    own = spec.workspace is not None and spec.workspace.palm_pos is not None
+    where = "the YAML's workspace.palm" if own else "the default robot's at home"
     pos_err, ang_err = pose_errors(T, ref)
     rpy = np.degrees(matrix_to_rpy(T[:3, :3]))
     report.lines += [
         "palm at home (world): pos " + ", ".join(f"{v:.4f}" for v in T[:3, 3]) + " m; rpy "
         + ", ".join(f"{v:.1f}" for v in rpy) + " deg; normal " + ", ".join(f"{v:.3f}" for v in T[:3, 2]),
-        f"  task palm pose (the default robot's at home): off by {1000 * pos_err:.1f} mm, {np.degrees(ang_err):.2f} deg"]
+        f"  task palm pose ({where}): off by {1000 * pos_err:.1f} mm, {np.degrees(ang_err):.2f} deg"]
     if pos_err > PALM_TOLERANCE[0] or ang_err > PALM_TOLERANCE[1]:
         report.warn(f"the palm at home is {1000 * pos_err:.1f} mm, {np.degrees(ang_err):.1f} deg from the task's "
                     f"palm pose; solve a home with `bgr robots home {spec.source}`")

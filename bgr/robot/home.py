@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from bgr.errors import BgrError
-from bgr.geometry import rotvec_log
+from bgr.geometry import quat_to_mat, rotvec_log
 from bgr.kinematics import SerialChain, palm_chain
 from bgr.robot.clearance import clearances
 from bgr.robot.loader import load_robot
@@ -45,6 +45,16 @@ def reference_palm_pose() -> np.ndarray:
     """World pose (4x4) of the default robot's palm at its home: the task's palm pose."""
     ref = load_robot(REFERENCE_ROBOT)
     return palm_chain(ref).fk(ref.arm_home[None])[0]
+
+
+def task_palm_pose(spec: RobotSpec) -> np.ndarray:
+    """World pose (4x4) the robot's palm should have at home: its workspace's palm, else the task's."""
+    ws = spec.workspace
+    if ws is None or ws.palm_pos is None:
+        return reference_palm_pose()
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = quat_to_mat(np.asarray(ws.palm_quat, dtype=float)), ws.palm_pos
+    return T
 
 
 def palm_pose_at(spec: RobotSpec, q_arm: np.ndarray | None = None) -> np.ndarray:
@@ -78,7 +88,7 @@ def _descend(chain: SerialChain, q: np.ndarray, target: np.ndarray, lo: np.ndarr
 
 def solve_home(spec: RobotSpec, target: np.ndarray | None = None, margin: float = 0.2, starts: int = 24,
                seed: int = 0, iterations: int = 300, damping: float = 1e-3) -> HomeSolution:
-    """Arm joints putting `spec`'s palm at `target` (4x4 world pose; default: the task's palm pose),
+    """Arm joints putting `spec`'s palm at `target` (4x4 world pose; default: task_palm_pose(spec)),
     every joint at least `margin` from its limits.
 
     Starts: the spec's own home (projected into the margin box) and `starts - 1` seeded uniform draws
@@ -86,7 +96,7 @@ def solve_home(spec: RobotSpec, target: np.ndarray | None = None, margin: float 
     """
     if not margin >= 0:
         raise HomeError(f"--margin: expected a number >= 0, got {margin}")
-    target = reference_palm_pose() if target is None else np.asarray(target, dtype=float)
+    target = task_palm_pose(spec) if target is None else np.asarray(target, dtype=float)
     lo, hi = spec.arm.lower + margin, spec.arm.upper - margin
     narrow = [j for j, a, b in zip(spec.arm.joints, lo, hi) if not a < b]
     if narrow:

@@ -8,6 +8,7 @@ expected. Bare names (``"default"``) resolve to the packaged ``bgr.robots/<name>
 
 from __future__ import annotations
 
+import importlib.metadata
 import importlib.util
 import math
 import os
@@ -26,6 +27,7 @@ from bgr.robot.spec import (
     FrameSpec,
     HandSpec,
     JointGroupSpec,
+    WorkspaceSpec,
     RobotSpec,
     RobotSpecError,
 )
@@ -45,7 +47,7 @@ LIMIT_TOL = 1e-9           # rad; home / pre-grasp may sit on a limit
 
 # field -> required?
 _TOP = {"name": True, "description": True, "mount": False, "arm": False, "hand": False, "limits": False,
-        "collision_exclude": False}
+        "collision_exclude": False, "workspace": False}
 _ENTRY = {"file": False, "part": False, "parent_link": False, "pos": False, "rpy": False, "quat": False,
           "drop": False}
 # A part YAML: one description file with the arm and/or hand section it brings (robots/parts/*.yaml).
@@ -53,6 +55,7 @@ _PART_YAML = {"name": True, "file": True, "drop": False, "arm": False, "hand": F
 PARTS = "parts"            # packaged part YAMLs: bgr.robots/parts/<name>.yaml
 DESCRIPTION_SUFFIXES = (".urdf", ".xacro")
 _POSE = {"pos": False, "rpy": False, "quat": False}
+_WORKSPACE = {"spawn_x": True, "spawn_y": True, "palm": False}
 _PALM = {"link": True, "pos": False, "rpy": False, "quat": False}
 _GAINS = {"kp": True, "kd": True, "effort": False, "armature": False, "damping": False}
 _MOTION = ("max_velocity", "max_acceleration", "max_jerk")   # arm trajectory limits, all optional
@@ -224,16 +227,24 @@ class _Reader:
         return path.resolve()
 
     def _python_path(self, text: str, field: str) -> Path:
-        """python://PACKAGE/rel: rel inside the folder of an installed package, found without importing it."""
+        """python://PACKAGE/rel: rel inside the folder of an installed package, found without importing it;
+        PACKAGE may also be an installed distribution that ships data only (example-robot-data): rel is then
+        relative to the folder it was installed into (site-packages)."""
         package, _, rest = text[len(PYTHON_SCHEME):].partition("/")
         try:
             found = importlib.util.find_spec(package) if re.fullmatch(r"[A-Za-z_][\w.]*", package) else None
         except (ImportError, ValueError):
             found = None
         folders = list(found.submodule_search_locations or []) if found is not None else []
+        if not folders:
+            try:
+                folders = [Path(importlib.metadata.distribution(package).locate_file(""))]
+            except (importlib.metadata.PackageNotFoundError, ValueError):
+                folders = []
         if not folders or not rest:
             raise self.error(field, f"{text!r}: expected python://PACKAGE/path/in/it with PACKAGE an installed "
-                                    f"Python package (pip install it); {package!r} is not installed")
+                                    f"Python package or distribution; {package!r} is not installed "
+                                    f"(pip install {package})")
         return Path(folders[0]) / rest
 
     def per_joint(self, value: Any, field: str, joints: Sequence[str], default: np.ndarray | None = None,
@@ -368,7 +379,24 @@ def load_robot(path_or_name: str | os.PathLike, asset_dir: str | os.PathLike | N
     motion = _read_motion_limits(r, arm_raw, arm_joints, model)
     return RobotSpec(name=name, source=file, description=parts, arm=arm, hand=hand, arm_home=arm_home,
                      base_link=base, flange_link=flange, mount_pos=mount_pos, mount_quat=mount_quat,
-                     collision_exclude=exclude, **motion)
+                     collision_exclude=exclude, workspace=_read_workspace(r, top.get("workspace")), **motion)
+
+
+def _read_workspace(r: _Reader, value: Any) -> WorkspaceSpec | None:
+    """`workspace:` spawn_x/spawn_y [min, max] (world m, min < max) and an optional palm {pos, rpy|quat}."""
+    if value is None:
+        return None
+    raw = r.mapping(value, "workspace", _WORKSPACE)
+    boxes = []
+    for key in ("spawn_x", "spawn_y"):
+        lo, hi = r.vector(raw[key], f"workspace.{key}", 2)
+        if not lo < hi:
+            raise r.error(f"workspace.{key}", f"expected [min, max] in metres with min < max, got [{lo:g}, {hi:g}]")
+        boxes.append((lo, hi))
+    if raw.get("palm") is None:
+        return WorkspaceSpec(*boxes)
+    palm = r.mapping(raw["palm"], "workspace.palm", {"pos": True, "rpy": False, "quat": False})
+    return WorkspaceSpec(*boxes, *r.pose(palm, "workspace.palm"))
 
 
 def _read_motion_limits(r: _Reader, arm_raw: dict, joints: tuple[str, ...], model: UrdfModel) -> dict:

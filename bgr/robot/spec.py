@@ -48,6 +48,17 @@ class DescriptionPart:
 
 
 @dataclass(frozen=True)
+class WorkspaceSpec:
+    """Where a robot works (its YAML's `workspace:`): the object spawn box on the table (world m) and
+    the palm pose at home (world, wxyz; None: the task's, the default robot's palm at its home)."""
+
+    spawn_x: tuple[float, float]
+    spawn_y: tuple[float, float]
+    palm_pos: tuple[float, float, float] | None = None
+    palm_quat: tuple[float, float, float, float] | None = None
+
+
+@dataclass(frozen=True)
 class JointGroupSpec:
     """Joints of one group (arm or hand) in the robot's own order, with per-joint SI parameters.
 
@@ -107,6 +118,7 @@ class RobotSpec:
     arm_max_velocity: np.ndarray | None = None
     arm_max_acceleration: np.ndarray | None = None
     arm_max_jerk: np.ndarray | None = None
+    workspace: WorkspaceSpec | None = None   # None: the task's default spawn box and palm pose
     extras: dict = field(default_factory=dict)
 
     @property
