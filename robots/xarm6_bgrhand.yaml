@@ -16,3 +16,5 @@ arm:
   kp: [600, 600, 400, 150, 150, 100]
   kd: [52, 54, 30, 9.7, 9.7, 6.4]         # bgr robots check: near-critical at home
   armature: 0.1
+collision_exclude:
+  - [link_base, link1]    # their hulls overlap at every posture (1.3 mm MuJoCo, 3.3 mm PyBullet at home)

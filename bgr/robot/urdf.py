@@ -522,6 +522,32 @@ def _fill_frame_inertials(robot: ET.Element, root: str) -> None:
         link.insert(0, inertial)
 
 
+def _engine_elements_only(robot: ET.Element) -> None:
+    """Remove what no engine here reads and some cannot parse (<transmission>, <gazebo>: SAPIEN reads
+    `<mechanicalReduction>reduction</...>` of the xArm6 URDF as a number and fails); in place."""
+    for child in list(robot):
+        if child.tag not in ("material", "link", "joint"):
+            robot.remove(child)
+
+
+def _balance_inertias(robot: ET.Element) -> None:
+    """Principal moments a <= b <= c with a + b < c (physically impossible; MuJoCo refuses the model,
+    e.g. the xArm6 URDF's link2) get c = a + b (less 1 ppm), same principal axes; valid inertias are left as written."""
+    keys = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+    for inertia in robot.iter("inertia"):
+        try:
+            xx, xy, xz, yy, yz, zz = (float(inertia.get(k, "0")) for k in keys)
+        except ValueError:
+            continue                      # the URDF reader reports malformed numbers
+        w, R = np.linalg.eigh(np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]]))
+        if w[0] + w[1] >= w[2] * (1.0 - 1e-9):
+            continue
+        w[2] = (w[0] + w[1]) * (1.0 - 1e-6)     # strictly inside: MuJoCo rounds the boundary case
+        I = R @ np.diag(w) @ R.T
+        for k, v in zip(keys, (I[0, 0], I[0, 1], I[0, 2], I[1, 1], I[1, 2], I[2, 2])):
+            inertia.set(k, repr(float(v)))
+
+
 def composed_model(parts: Sequence[DescriptionPart]) -> UrdfModel:
     """The `UrdfModel` of the composed parts (what `composed_urdf` writes, before spec values)."""
     return model_from_element(compose_element(parts), " + ".join(str(p.file) for p in parts))
@@ -539,6 +565,8 @@ def composed_urdf_text(spec: "RobotSpec", visuals: bool = True) -> str:
     el = compose_element(spec.description, spec.name)
     _apply_spec(el, spec)
     _fill_frame_inertials(el, model_from_element(el, str(spec.source)).root)
+    _engine_elements_only(el)
+    _balance_inertias(el)
     if not visuals:
         for link in el.findall("link"):
             for v in link.findall("visual"):
