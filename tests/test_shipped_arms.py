@@ -32,21 +32,14 @@ def _installed(package: str | None) -> bool:
 
 
 def _mujoco_palm(spec) -> np.ndarray:
-    """World pose of the palm at home from MuJoCo's own kinematics of the composed URDF."""
-    mujoco = pytest.importorskip("mujoco")
+    """World pose of the palm at home from MuJoCo's own kinematics of the composed URDF (one body per link)."""
     from bgr.geometry import quat_to_mat           # optional: only here
-    from bgr.robot.urdf import composed_urdf
-    model = mujoco.MjModel.from_xml_path(str(composed_urdf(spec, visuals=False)))
-    data = mujoco.MjData(model)
-    for name, q in zip(spec.arm.joints, spec.arm_home):
-        data.qpos[model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)]] = q
-    mujoco.mj_kinematics(model, data)
-    body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, spec.hand.palm.link)
-    B = np.eye(4)
-    B[:3, :3], B[:3, 3] = data.xmat[body].reshape(3, 3), data.xpos[body]
-    P = np.eye(4)
+    from tests.test_porting import mujoco_at
+    _, m, d = mujoco_at(spec, spec.home)
+    body = m.body(spec.hand.palm.link).id
+    B, P, M = np.eye(4), np.eye(4), np.eye(4)
+    B[:3, :3], B[:3, 3] = d.xmat[body].reshape(3, 3), d.xpos[body]
     P[:3, :3], P[:3, 3] = quat_to_mat(np.array(spec.hand.palm.quat)), spec.hand.palm.pos
-    M = np.eye(4)
     M[:3, :3], M[:3, 3] = quat_to_mat(np.array(spec.mount_quat)), spec.mount_pos
     return M @ B @ P
 
