@@ -34,7 +34,7 @@ from bgr.objects.spec import ObjectSpec
 from bgr.provenance import report_path
 from bgr.robot.loader import load_robot
 from bgr.robot.spec import RobotSpec
-from bgr.tasks.grasp_lift import GraspLiftConfig, evaluation_config
+from bgr.tasks.grasp_lift import GraspLiftConfig, evaluation_config, with_workspace
 from bgr.tasks.grasp_lift.evaluation import EpisodeOutcome, EpisodeTracker, EvalProtocol, protocol_dict, summarize
 from bgr.tasks.grasp_lift.protocols import (TASKS, DynamicProtocol, EpisodePlan, WorkspaceGrid, chunks, draw_move,
                                             dynamic_objects, episode_rng, planned_draw, static_plan, workspace_figures,
@@ -264,7 +264,7 @@ def evaluate(backend: str, robot: str | RobotSpec = "default", policy: str = "sc
     label, specs = resolve_objects(objects)
     if setup is not None and setup.choice.objects is not None:
         label = setup.scene
-    method = make_method(policy, spec, evaluation_config(protocol), "timer" if arm == "timer" else None)
+    method = make_method(policy, spec, with_workspace(evaluation_config(protocol), spec.workspace), "timer" if arm == "timer" else None)
     cfg = method.config
     if task == "dynamic":
         specs = dynamic_objects(label, specs, dynamic.num_objects)

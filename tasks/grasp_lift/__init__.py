@@ -8,7 +8,7 @@ success rule and its static, dynamic and workspace protocols.
 
 from bgr.hand.module import STUDENT_OBS
 from bgr.tasks.grasp_lift import observations, rewards, terminations
-from bgr.tasks.grasp_lift.config import GraspLiftConfig, evaluation_config, parse_spawn
+from bgr.tasks.grasp_lift.config import GraspLiftConfig, evaluation_config, parse_spawn, with_workspace
 from bgr.tasks.grasp_lift.frame import Frame
 from bgr.tasks.grasp_lift.randomization import (EpisodeDraw, ObjectDeck, Randomization, draw_episodes,
                                                 parse_randomization)
@@ -26,4 +26,4 @@ TASK = register_task(Task(
 ))
 
 __all__ = ["STUDENT_OBS", "TASK", "EpisodeDraw", "Frame", "GraspLiftConfig", "ObjectDeck", "Randomization",
-           "draw_episodes", "evaluation_config", "parse_randomization", "parse_spawn"]
+           "draw_episodes", "evaluation_config", "parse_randomization", "parse_spawn", "with_workspace"]
