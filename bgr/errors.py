@@ -20,5 +20,9 @@ class MissingFileError(BgrError, FileNotFoundError):
     """A file or folder the user named (or a shipped one the request needs) does not exist."""
 
 
+class FileFormatError(BgrError, ValueError):
+    """A file the user named (or a run folder's own file) exists but does not hold what was expected."""
+
+
 class OutputConflict(BgrError, FileExistsError):
     """An output path that cannot be written: a file where a folder is expected, or the reverse."""

@@ -45,7 +45,7 @@ def ablation_settings(ns):
                             train_budget=ns.train_budget, distill_budget=ns.distill_budget,
                             teacher=None if ns.teacher is None else str(ns.teacher), kd_rule=ns.kd_rule,
                             retrain_choice=ns.retrain_choice,
-                            train_dir=None if ns.train_dir is None else str(ns.train_dir))
+                            train_dir=None if ns.train_dir is None else str(output_folder(ns.train_dir, "--train-dir")))
 
 
 def run(ns) -> int:

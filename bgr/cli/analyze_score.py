@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from bgr.cli.flags import backend_flag, check_backends, evaluation_flags, output_folder, robot_flags
+from bgr.cli.flags import (backend_flag, check_backends, evaluation_flags, non_negative_float, output_folder,
+                           positive_float, robot_flags)
 from bgr.evaluate import EvalRequest
 from bgr.experiments.analyze_score import PAPER_RHO, analyze_score, command_line, rho_text, write_outputs
 from bgr.tasks.evaluation import EvalProtocol
@@ -18,9 +19,9 @@ def register(sub) -> None:
                      policy_help="student or teacher (the shipped policies), scripted, or a checkpoint file")
     p.add_argument("--arm", choices=("own", "timer"), default="own",
                    help="own: the method's arm (learned: grasp-score FSM); timer: lift 5 s after engaging")
-    p.add_argument("--window", type=float, default=30.0, help="seconds per episode; default: %(default)s")
-    p.add_argument("--before", type=float, default=2.0, help="figure: seconds shown before the lift; default: %(default)s")
-    p.add_argument("--after", type=float, default=6.0, help="figure: seconds shown after the lift; default: %(default)s")
+    p.add_argument("--window", type=positive_float, default=30.0, help="seconds per episode; default: %(default)s")
+    p.add_argument("--before", type=non_negative_float, default=2.0, help="figure: seconds shown before the lift; default: %(default)s")
+    p.add_argument("--after", type=non_negative_float, default=6.0, help="figure: seconds shown after the lift; default: %(default)s")
     p.add_argument("--out", type=Path, default=Path("score_analysis"),
                    help="folder for results.json, report.md and score_epsilon.png; default: %(default)s")
     p.set_defaults(execute=run)

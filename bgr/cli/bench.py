@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from bgr.benchmark import format_bench, run_bench
-from bgr.cli.flags import backend_flag, check_backends, output_folder, positive_int, robot_flags
+from bgr.cli.flags import backend_flag, check_backends, output_folder, positive_float, positive_int, robot_flags
 from bgr.io import atomic_write_json
 
 
@@ -14,7 +14,7 @@ def register(sub) -> None:
     backend_flag(p)
     robot_flags(p)
     p.add_argument("--num-envs", type=positive_int, default=32)
-    p.add_argument("--seconds", type=float, default=1.0, help="time per measurement and round")
+    p.add_argument("--seconds", type=positive_float, default=1.0, help="time per measurement and round")
     p.add_argument("--rounds", type=positive_int, default=5, help="interleaved rounds; medians are reported")
     p.add_argument("--out", type=Path, default=None, help="write DIR/bench.json")
     p.set_defaults(execute=run)

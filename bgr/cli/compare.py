@@ -5,8 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from bgr.backends import available_backends
-from bgr.cli.flags import (check_backends, command_line, output_folder, perturb_flag, perturbation_of, positive_int,
-                           robot_flags)
+from bgr.cli.flags import (check_backends, command_line, non_negative_int, output_folder, perturb_flag, perturbation_of,
+                           positive_int, robot_flags)
 from bgr.evaluate import EvalRequest
 from bgr.experiments.compare import compare_backends, comparison_table, comparison_title, write_comparison
 
@@ -18,7 +18,7 @@ def register(sub) -> None:
     p.add_argument("--policy", default="scripted")
     p.add_argument("--episodes", type=positive_int, default=50)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--threads", type=int, default=0)
+    p.add_argument("--threads", type=non_negative_int, default=0)
     p.add_argument("--objects", default="default", help="object set name or folder; default: %(default)s")
     p.add_argument("--arm", choices=("own", "timer"), default="own", help="as for `bgr eval`")
     p.add_argument("--task", choices=("static", "dynamic"), default="static", help="as for `bgr eval`")

@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
-from bgr.cli.flags import backend_flag
-from bgr.errors import UsageError
+from bgr.cli.flags import backend_flag, output_folder, positive_int
+from bgr.errors import MissingFileError, UsageError
 from bgr.learn.checkpoint import CheckpointError
 from bgr.real.deploy import DeployConfig, DeployError, deploy
 from bgr.real.replay import ReplayError, replay
@@ -19,7 +20,7 @@ def register(sub) -> None:
     dep.add_argument("--robot", default="default", help="robot YAML (name or path)")
     dep.add_argument("--checkpoint", default="student", help="'student' (shipped) or a student checkpoint file")
     dep.add_argument("--objects", default="default")
-    dep.add_argument("--episodes", type=int, default=20)
+    dep.add_argument("--episodes", type=positive_int, default=20)
     dep.add_argument("--seed", type=int, default=0)
     dep.add_argument("--out", default=None, help="run folder (results.json, record, logs, timing)")
     dep.add_argument("--transport", choices=("shm", "iceoryx2"), default="shm")
@@ -36,6 +37,10 @@ def register(sub) -> None:
 
 def run_deploy(ns: argparse.Namespace) -> int:
     real = None
+    if ns.certificate is not None and not Path(ns.certificate).is_file():
+        raise MissingFileError(f"--certificate {ns.certificate}: no such file (expected the certificate.json of "
+                               "`bgr transfer`)")
+    output_folder(None if ns.out is None else Path(ns.out))
     if ns.driver == "real":
         if not (ns.flexiv_serial and ns.hand_port):
             raise UsageError("--driver real needs --flexiv-serial and --hand-port")

@@ -5,8 +5,8 @@ from __future__ import annotations
 from dataclasses import replace
 from pathlib import Path
 
-from bgr.cli.flags import (backend_flag, check_backends, objects_mixture_flag, output_folder, randomize_flag,
-                           robot_flags, run_config_of, spawn_flag)
+from bgr.cli.flags import (backend_flag, check_backends, non_negative_float, non_negative_int, objects_mixture_flag,
+                           output_folder, positive_int, randomize_flag, robot_flags, run_config_of, spawn_flag)
 from bgr.errors import UsageError
 from bgr.learn.dagger import DAggerConfig
 from bgr.learn.distill import StudentRunConfig, distill_student
@@ -33,19 +33,19 @@ def register(sub) -> None:
                         "to learn a second engine's states without forgetting the first's; default: none")
     p.add_argument("--budget", default=None,
                    help="time ('1h', '45m') or env frames ('2M'); default 1h; with --resume: the new total")
-    p.add_argument("--num-envs", type=int, default=64, help="parallel worlds; default: %(default)s")
+    p.add_argument("--num-envs", type=positive_int, default=64, help="parallel worlds; default: %(default)s")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--threads", type=int, default=0, help="physics threads/workers (0: all cores)")
-    p.add_argument("--torch-threads", type=int, default=0, help="learner threads (0: torch's default)")
-    p.add_argument("--steps-per-env", type=int, default=None, help="DAgger rollout length T per iteration")
-    p.add_argument("--beta-iterations", type=int, default=None,
+    p.add_argument("--threads", type=non_negative_int, default=0, help="physics threads/workers (0: all cores)")
+    p.add_argument("--torch-threads", type=non_negative_int, default=0, help="learner threads (0: torch's default)")
+    p.add_argument("--steps-per-env", type=positive_int, default=None, help="DAgger rollout length T per iteration")
+    p.add_argument("--beta-iterations", type=non_negative_int, default=None,
                    help="iterations over which the teacher-execution probability falls from 1 to 0")
-    p.add_argument("--buffer-size", type=int, default=None, help="aggregated dataset size (most recent samples)")
-    p.add_argument("--updates", type=int, default=None, help="Adam steps per iteration")
-    p.add_argument("--batch-size", type=int, default=None, help="minibatch size")
-    p.add_argument("--lr", type=float, default=None, help="Adam learning rate")
+    p.add_argument("--buffer-size", type=positive_int, default=None, help="aggregated dataset size (most recent samples)")
+    p.add_argument("--updates", type=positive_int, default=None, help="Adam steps per iteration")
+    p.add_argument("--batch-size", type=positive_int, default=None, help="minibatch size")
+    p.add_argument("--lr", type=non_negative_float, default=None, help="Adam learning rate")
     randomize_flag(p, "the DAgger rollouts")
-    p.add_argument("--checkpoint-minutes", type=float, default=5.0, help="checkpoint period; default: %(default)s")
+    p.add_argument("--checkpoint-minutes", type=non_negative_float, default=5.0, help="checkpoint period; default: %(default)s")
     p.add_argument("--out", type=Path, default=None, help="run folder (default: runs/student-DATE)")
     p.add_argument("--resume", type=Path, default=None, help="continue the run in this folder exactly")
     p.set_defaults(execute=run)

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from bgr.cli.flags import (backend_flag, check_backends, command_line, evaluation_flags, output_folder, perturb_flag,
-                           perturbation_of, robot_flags)
+from bgr.cli.flags import (backend_flag, check_backends, command_line, evaluation_flags, non_negative_float,
+                           output_folder, perturb_flag, perturbation_of, positive_float, positive_int, robot_flags)
 from bgr.errors import UsageError
 from bgr.evaluate import EvalRequest, eval_title, evaluate_request
 from bgr.experiments.table2 import Table2Request, table2, table2_markdown
@@ -32,8 +32,8 @@ def register(sub) -> None:
     ev.add_argument("--grid", default=None, help="workspace grid NX,NY (default 7,7)")
     ev.add_argument("--extent", default=None,
                     help="workspace extent XMIN,XMAX,YMIN,YMAX in metres from the robot base (default 0.30,0.75,-0.30,0.30)")
-    ev.add_argument("--window", type=float, default=30.0, help="seconds per episode; default: %(default)s")
-    ev.add_argument("--move-at", type=float, default=None,
+    ev.add_argument("--window", type=positive_float, default=30.0, help="seconds per episode; default: %(default)s")
+    ev.add_argument("--move-at", type=non_negative_float, default=None,
                     help="dynamic: seconds after the start at which the object moves (default 0.5)")
     ev.add_argument("--quality", action="store_true",
                     help="record grasp score and Ferrari-Canny epsilon every step and report their correlation")
@@ -41,8 +41,8 @@ def register(sub) -> None:
                     help="the paper's Table II: scripted, POLICY with the timer arm, POLICY; static, dynamic and "
                          "workspace columns")
     ev.add_argument("--teacher-row", action="store_true", help="--table2: add a row for the shipped teacher")
-    ev.add_argument("--dynamic-episodes", type=int, default=None, help="--table2: dynamic episodes per row (default 100)")
-    ev.add_argument("--cell-episodes", type=int, default=None,
+    ev.add_argument("--dynamic-episodes", type=positive_int, default=None, help="--table2: dynamic episodes per row (default 100)")
+    ev.add_argument("--cell-episodes", type=positive_int, default=None,
                     help="--table2: workspace episodes per grid cell (default 10)")
     perturb_flag(ev)
     ev.add_argument("--out", type=Path, default=None,

@@ -6,6 +6,7 @@ Values a flag cannot take are UsageErrors that name the flag (argparse's own err
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
 from bgr.backends import backend_class
@@ -25,6 +26,37 @@ def positive_int(text: str) -> int:
     if value < 1:
         raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
     return value
+
+
+def non_negative_int(text: str) -> int:
+    """argparse type: an integer >= 0 (0 usually meaning "automatic": all cores, one world per episode)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {value}")
+    return value
+
+
+def _finite_float(text: str, ok, expected: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}") from None
+    if not (math.isfinite(value) and ok(value)):
+        raise argparse.ArgumentTypeError(f"expected {expected}, got {text}")
+    return value
+
+
+def positive_float(text: str) -> float:
+    """argparse type: a finite number > 0 (a duration, a rate, a learning rate)."""
+    return _finite_float(text, lambda v: v > 0, "a finite number > 0")
+
+
+def non_negative_float(text: str) -> float:
+    """argparse type: a finite number >= 0."""
+    return _finite_float(text, lambda v: v >= 0, "a finite number >= 0")
 
 
 def backend_flag(parser: argparse.ArgumentParser, default: str = "mujoco") -> None:
@@ -49,8 +81,8 @@ def evaluation_flags(parser: argparse.ArgumentParser, *, policy: str, objects: s
     parser.add_argument("--episodes", type=positive_int, default=episodes,
                         help=(episodes_help or "episodes") + "; default: %(default)s")
     parser.add_argument("--seed", type=int, default=0, help="evaluation seed; default: %(default)s")
-    parser.add_argument("--num-envs", type=int, default=0, help=EVAL_NUM_ENVS_HELP)
-    parser.add_argument("--threads", type=int, default=0, help="engine threads/workers (0: all cores)")
+    parser.add_argument("--num-envs", type=non_negative_int, default=0, help=EVAL_NUM_ENVS_HELP)
+    parser.add_argument("--threads", type=non_negative_int, default=0, help="engine threads/workers (0: all cores)")
 
 
 def perturb_flag(parser: argparse.ArgumentParser) -> None:

@@ -6,7 +6,7 @@ import sys
 import warnings
 from pathlib import Path
 
-from bgr.cli.flags import output_folder
+from bgr.cli.flags import non_negative_int, output_folder, positive_int
 from bgr.objects.importer import DENSITY, ImportOptions, import_folder
 from bgr.objects.library import materialize, object_set
 from bgr.objects.mesh import object_extent, object_volume
@@ -28,11 +28,11 @@ def register(sub) -> None:
     imp.add_argument("--no-decompose", action="store_true", help="one convex hull per mesh instead of CoACD")
     imp.add_argument("--threshold", type=float, default=0.05, help="CoACD concavity threshold; default: %(default)s")
     imp.add_argument("--max-parts", type=int, default=16, help="CoACD max convex parts; default: %(default)s")
-    imp.add_argument("--jobs", type=int, default=1, help="parallel decompositions; default: %(default)s")
+    imp.add_argument("--jobs", type=positive_int, default=1, help="parallel decompositions; default: %(default)s")
     imp.set_defaults(execute=run_import)
     ls = osub.add_parser("list", help="print the objects of a set name or folder")
     ls.add_argument("objects", help="built-in set (default, ycb-proxy, ycb-spherical, random, urdf-blobs) or a folder")
-    ls.add_argument("--limit", type=int, default=None,
+    ls.add_argument("--limit", type=non_negative_int, default=None,
                     help="print the first N objects (default: all, or 50 of a set larger than 100; 0: all)")
     ls.set_defaults(execute=run_list)
 

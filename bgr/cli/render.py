@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from bgr.cli.flags import output_file, robot_flags
+from bgr.cli.flags import output_file, positive_float, robot_flags
 from bgr.errors import UsageError
 from bgr.evaluate import resolve_objects
 from bgr.experiments.snapshot import grasp_contact_sheet
@@ -30,10 +30,10 @@ def register(sub) -> None:
     p.add_argument("--engines", default=None, metavar="E1,E2,...",
                    help="with --video: run the episode on each engine and replay them side by side, "
                         "e.g. mujoco,pybullet,sapien")
-    p.add_argument("--seconds", type=float, default=None, help="with --video: episode length; default: 6")
+    p.add_argument("--seconds", type=positive_float, default=None, help="with --video: episode length; default: 6")
     p.add_argument("--size", default=None, metavar="WxH",
                    help="with --video: frame (per panel) size; default 320x240 (240x180 with --engines)")
-    p.add_argument("--fps", type=float, default=None, help="with --video: default real time (1 / policy step)")
+    p.add_argument("--fps", type=positive_float, default=None, help="with --video: default real time (1 / policy step)")
     p.set_defaults(execute=run)
 
 
@@ -87,8 +87,10 @@ def _video(ns: argparse.Namespace) -> int:
     try:
         try:
             w, h = (int(v) for v in ns.size.lower().split("x")) if ns.size else (None, None)
+            if w is not None and min(w, h) < 1:
+                raise ValueError
         except ValueError:
-            raise UsageError(f"--size {ns.size!r}: expected WIDTHxHEIGHT, e.g. 320x240") from None
+            raise UsageError(f"--size {ns.size!r}: expected WIDTHxHEIGHT in pixels, e.g. 320x240") from None
         eps = _episodes(ns)
         if ns.engines:
             engines = tuple(e.strip() for e in ns.engines.split(","))

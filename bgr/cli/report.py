@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from bgr.cli.flags import output_folder
 from bgr.errors import UsageError
 from bgr.viz.site import SiteConfig, build_site
 
@@ -20,7 +21,7 @@ def register(sub) -> None:
 
 def run(ns: argparse.Namespace) -> int:
     try:
-        written = build_site(SiteConfig(tuple(ns.dirs), ns.out, ns.title), progress=True)
+        written = build_site(SiteConfig(tuple(ns.dirs), output_folder(ns.out), ns.title), progress=True)
     except ValueError as err:
         if isinstance(err, UsageError):
             raise

@@ -5,7 +5,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from bgr.cli.flags import backend_flag, check_backends, output_file, positive_int, robot_flags
+from bgr.cli.flags import (backend_flag, check_backends, non_negative_int, output_file, positive_float, positive_int,
+                           robot_flags)
 from bgr.experiments.score_trace import crossing_report, plot_traces, record_traces
 
 
@@ -16,8 +17,8 @@ def register(sub) -> None:
     p.add_argument("--policy", default="student", help="student, teacher or a checkpoint file")
     p.add_argument("--episodes", type=positive_int, default=16)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--window", type=float, default=10.0, help="seconds per episode")
-    p.add_argument("--plot", type=int, default=4, help="episodes to draw")
+    p.add_argument("--window", type=positive_float, default=10.0, help="seconds per episode")
+    p.add_argument("--plot", type=non_negative_int, default=4, help="episodes to draw")
     p.add_argument("--out", type=Path, default=Path("score_trace.png"))
     p.set_defaults(execute=run)
 

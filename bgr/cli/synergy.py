@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from bgr.cli.flags import output_file, output_folder, robot_flags
+from bgr.cli.flags import flag_value, output_file, output_folder, robot_flags
 from bgr.control.synergy import DEFAULT_VARIANCE, SynergyBasis
 from bgr.errors import MissingFileError, UsageError
 from bgr.hand.synergy_fit import (default_synergy_path, fit_synergy, plot_explained_variance, plot_synergies,
@@ -55,7 +55,7 @@ def run_plot(ns) -> int:
     if ns.basis is not None:
         if not ns.basis.is_file():
             raise MissingFileError(f"--basis {ns.basis}: no such file (expected an .npz of `bgr synergy fit`)")
-        basis = SynergyBasis.from_npz(ns.basis)
+        basis = flag_value("--basis", SynergyBasis.from_npz, ns.basis)
     elif spec.hand.synergy is not None:
         basis = spec.hand.synergy
     else:

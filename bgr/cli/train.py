@@ -5,8 +5,8 @@ from __future__ import annotations
 from dataclasses import replace
 from pathlib import Path
 
-from bgr.cli.flags import (backend_flag, check_backends, objects_mixture_flag, output_folder, randomize_flag,
-                           robot_flags, run_config_of, spawn_flag)
+from bgr.cli.flags import (backend_flag, check_backends, non_negative_float, non_negative_int, objects_mixture_flag,
+                           output_folder, positive_int, randomize_flag, robot_flags, run_config_of, spawn_flag)
 from bgr.errors import UsageError
 from bgr.learn.ppo import PPOConfig
 from bgr.learn.train import TeacherRunConfig, check_beta, train_teacher
@@ -22,13 +22,13 @@ def register(sub) -> None:
     spawn_flag(p)
     p.add_argument("--budget", default=None,
                    help="time ('2h', '45m') or env frames ('5M'); default 2h; with --resume: the new total")
-    p.add_argument("--num-envs", type=int, default=64, help="parallel worlds; default: %(default)s")
+    p.add_argument("--num-envs", type=positive_int, default=64, help="parallel worlds; default: %(default)s")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--threads", type=int, default=0, help="physics threads/workers (0: all cores)")
-    p.add_argument("--torch-threads", type=int, default=0, help="learner threads (0: torch's default)")
-    p.add_argument("--steps-per-env", type=int, default=None, help="PPO rollout length T per iteration")
-    p.add_argument("--lr", type=float, default=None, help="Adam learning rate")
-    p.add_argument("--epochs", type=int, default=None, help="PPO epochs per iteration")
+    p.add_argument("--threads", type=non_negative_int, default=0, help="physics threads/workers (0: all cores)")
+    p.add_argument("--torch-threads", type=non_negative_int, default=0, help="learner threads (0: torch's default)")
+    p.add_argument("--steps-per-env", type=positive_int, default=None, help="PPO rollout length T per iteration")
+    p.add_argument("--lr", type=non_negative_float, default=None, help="Adam learning rate")
+    p.add_argument("--epochs", type=positive_int, default=None, help="PPO epochs per iteration")
     p.add_argument("--beta", type=float, default=None,
                    help="synergy blending of Eq. 1 in [0, 1] (0: joint space, 1: on the PCA manifold); "
                         "default 0.5; stored in RUN/config.json and the policy, kept on --resume")
@@ -37,13 +37,13 @@ def register(sub) -> None:
                    help="fine-tune instead of starting from scratch: a teacher run folder (its actor and critic; "
                         "same robot), a teacher policy file (its actor; same hand), or `teacher` for the shipped "
                         "teacher of the robot's hand; same network and beta")
-    p.add_argument("--critic-warmup", type=int, default=None, metavar="ITERATIONS",
+    p.add_argument("--critic-warmup", type=non_negative_int, default=None, metavar="ITERATIONS",
                    help="first iterations that train the critic only; default: 20 with a policy --init (which "
                         "brings no critic), else 0")
     p.add_argument("--mix-backends", nargs="+", default=None, metavar="ENGINE",
                    help="a mixed-engine run: these engines' worlds join --backend's in every PPO iteration "
                         "(--num-envs split evenly); default: none")
-    p.add_argument("--checkpoint-minutes", type=float, default=5.0, help="checkpoint period; default: %(default)s")
+    p.add_argument("--checkpoint-minutes", type=non_negative_float, default=5.0, help="checkpoint period; default: %(default)s")
     p.add_argument("--out", type=Path, default=None, help="run folder (default: runs/teacher-DATE)")
     p.add_argument("--resume", type=Path, default=None, help="continue the run in this folder exactly")
     p.set_defaults(execute=run)

@@ -6,7 +6,7 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
-from bgr.cli.flags import check_backends, output_folder, positive_int, robot_flags
+from bgr.cli.flags import check_backends, non_negative_int, output_folder, positive_float, positive_int, robot_flags
 from bgr.errors import UsageError
 from bgr.robot.loader import load_robot
 from bgr.tasks.evaluation import EvalProtocol
@@ -38,12 +38,12 @@ def register(sub) -> None:
                    help=f"only these sweep cells (names as in the report: {', '.join(SWEEP_NAMES)}); "
                         "'none': the nominal engine matrix only")
     p.add_argument("--seed", type=int, default=0, help="one seed for every cell; default: %(default)s")
-    p.add_argument("--window", type=float, default=None, help="evaluation window in s (default: the protocol's 30 s)")
+    p.add_argument("--window", type=positive_float, default=None, help="evaluation window in s (default: the protocol's 30 s)")
     p.add_argument("--training-engine", default=None,
                    help="engine the drops are measured against (default: the checkpoint's run config, else mujoco)")
     p.add_argument("--thresholds", type=Path, default=None,
                    help="YAML file overriding fields of the shipped thresholds (bgr/transfer/thresholds.yaml)")
-    p.add_argument("--threads", type=int, default=0, help="engine threads/workers (0: all cores)")
+    p.add_argument("--threads", type=non_negative_int, default=0, help="engine threads/workers (0: all cores)")
     p.add_argument("--out", type=Path, default=None,
                    help="report folder; a rerun with the same folder skips finished cells "
                         "(default: runs/transfer-<checkpoint sha12>-quick|full)")

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bgr.errors import MissingFileError
+from bgr.errors import FileFormatError, MissingFileError
 from bgr.io import atomic_write_bytes
 
 SERIES = (("episode_success", "objects held at the lift goal (episode end)"),
@@ -23,8 +23,15 @@ def read_metrics(run: str | Path) -> dict[str, np.ndarray]:
     with open(path, newline="") as f:
         rows = list(csv.DictReader(f))
     if not rows:
-        raise ValueError(f"{path}: no rows")
-    return {k: np.array([float(r[k]) if r.get(k) not in (None, "") else np.nan for r in rows]) for k in rows[0]}
+        raise FileFormatError(f"{path}: no rows (expected one row per training iteration)")
+    columns = {}
+    for k in rows[0]:
+        try:
+            columns[k] = np.array([float(r[k]) if r.get(k) not in (None, "") else np.nan for r in rows])
+        except (TypeError, ValueError):
+            raise FileFormatError(f"{path}: column {k!r} holds a value that is not a number (a damaged or foreign "
+                                  "metrics.csv)") from None
+    return columns
 
 
 def smooth(y: np.ndarray, window: int) -> np.ndarray:

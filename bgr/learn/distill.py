@@ -16,13 +16,13 @@ import numpy as np
 import torch
 
 from bgr.envs.grasp_lift import GraspLiftEnv
-from bgr.errors import MissingFileError, UsageError
+from bgr.errors import MissingFileError, OutputConflict, UsageError
 from bgr.learn.checkpoint import CheckpointError, file_sha256
 from bgr.learn.dagger import DAggerConfig, DAggerTrainer
 from bgr.learn.policies import load_student, load_teacher, shipped_policy_path
 from bgr.control.synergy import synergy_state
-from bgr.learn.run import (RunSetup, build_envs, extend_budget, parse_budget, read_config, run_until_budget, tuples,
-                           write_config)
+from bgr.learn.run import (RunSetup, build_envs, check_resumable, config_from, extend_budget, parse_budget,
+                           run_until_budget, tuples, write_config)
 from bgr.objects.library import object_mixture
 from bgr.robot.loader import load_robot
 from bgr.tasks.grasp_lift import STUDENT_OBS, GraspLiftConfig, Randomization, parse_spawn
@@ -136,7 +136,8 @@ def distill_student(cfg: StudentRunConfig | None, out: Path | None = None, resum
     """
     if resume is not None:
         folder = Path(resume)
-        cfg = StudentRunConfig.from_dict(read_config(folder))
+        cfg = config_from(folder, StudentRunConfig.from_dict)
+        check_resumable(folder, "student-run")
         if not Path(cfg.teacher).is_file():
             raise MissingFileError(f"--resume {folder}: the run's teacher {cfg.teacher} is gone")
         if file_sha256(cfg.teacher) != cfg.teacher_sha256:
@@ -156,7 +157,7 @@ def distill_student(cfg: StudentRunConfig | None, out: Path | None = None, resum
             cfg = replace(cfg, init=str(init), init_sha256=file_sha256(init))
         folder = Path(out) if out is not None else Path("runs") / time.strftime("student-%Y%m%d-%H%M%S")
         if (folder / "checkpoint.pt").exists():
-            raise FileExistsError(f"{folder} already holds a run; pass --resume {folder} to continue it")
+            raise OutputConflict(f"--out {folder} already holds a run; pass --resume {folder} to continue it")
     parse_budget(cfg.budget)
     trainer = build_distiller(cfg)          # fails here, before any folder is written, on a wrong teacher
     if resume is None and cfg.init:

@@ -20,7 +20,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from bgr.errors import MissingFileError, UsageError
+from bgr.errors import FileFormatError, MissingFileError, UsageError
 from bgr.io import atomic_write_json, atomic_write_text
 from bgr.learn.checkpoint import load_checkpoint, save_checkpoint
 
@@ -210,10 +210,33 @@ def extend_budget(folder: Path, budget: str) -> None:
 
 
 def read_config(folder: Path) -> dict:
+    """RUN/config.json as a dict; a MissingFileError or FileFormatError naming the folder when it is not one."""
     path = Path(folder) / "config.json"
     if not path.is_file():
         raise MissingFileError(f"--resume {folder}: no config.json there (not a bgr run folder)")
-    return json.loads(path.read_text())
+    try:
+        config = json.loads(path.read_text())
+    except (UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise FileFormatError(f"--resume {folder}: config.json is not valid JSON ({err}); not a bgr run folder, "
+                              "or a damaged one") from None
+    if not isinstance(config, dict):
+        raise FileFormatError(f"--resume {folder}: config.json does not hold a run configuration")
+    return config
+
+
+def config_from(folder: Path, from_dict):
+    """The run config `from_dict(RUN/config.json)`; a FileFormatError naming the folder when fields are wrong."""
+    try:
+        return from_dict(read_config(folder))
+    except (KeyError, TypeError) as err:
+        raise FileFormatError(f"--resume {folder}: config.json is not a configuration of this kind of run "
+                              f"({type(err).__name__}: {err})") from None
+
+
+def check_resumable(folder: Path, run_kind: str) -> None:
+    """Refuse, before any world is built, a run folder whose checkpoint.pt is not a `run_kind` checkpoint."""
+    if (Path(folder) / "checkpoint.pt").is_file():
+        load_checkpoint(Path(folder) / "checkpoint.pt", kind=run_kind)
 
 
 class Stopwatch:
@@ -259,11 +282,13 @@ def run_until_budget(folder: Path, trainer, *, run_kind: str, policy_kind: str, 
     progress.print(header + resumed)
 
     def checkpoint() -> None:
+        # checkpoint.pt last: it is the commit point of a resume. Killed before it, the run resumes from the
+        # previous one (metrics.csv rows after it are dropped, policy.pt and objects.csv rewritten).
+        log.flush()
+        write_object_rows(folder / "objects.csv", trainer.object_rows())
+        save_checkpoint(folder / "policy.pt", policy_payload(), kind=policy_kind, robot=robot)
         save_checkpoint(folder / "checkpoint.pt", {"trainer": trainer.state_dict(), "wall_s": clock.total()},
                         kind=run_kind, robot=robot)
-        save_checkpoint(folder / "policy.pt", policy_payload(), kind=policy_kind, robot=robot)
-        write_object_rows(folder / "objects.csv", trainer.object_rows())
-        log.flush()
 
     try:
         while not progress.done(trainer.frames, clock.total()):

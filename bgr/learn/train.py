@@ -11,13 +11,14 @@ from pathlib import Path
 import torch
 
 from bgr.envs.grasp_lift import GraspLiftEnv
-from bgr.errors import MissingFileError, UsageError
+from bgr.errors import MissingFileError, OutputConflict, UsageError
 from bgr.learn.models import NetworkConfig
 from bgr.learn.checkpoint import file_sha256, load_checkpoint
 from bgr.control.synergy import synergy_from_state, synergy_state
 from bgr.learn.policies import shipped_policy_path
 from bgr.learn.ppo import PPOConfig, PPOTrainer
-from bgr.learn.run import RunSetup, build_envs, extend_budget, read_config, run_until_budget, tuples, write_config
+from bgr.learn.run import (RunSetup, build_envs, check_resumable, config_from, extend_budget, parse_budget,
+                           read_config, run_until_budget, tuples, write_config)
 from bgr.objects.library import object_mixture
 from bgr.robot.loader import load_robot
 from bgr.tasks.grasp_lift import GraspLiftConfig, Randomization
@@ -106,13 +107,16 @@ def train_teacher(cfg: TeacherRunConfig | None, out: Path | None = None, resume:
     """
     if resume is not None:
         folder = Path(resume)
+        cfg = config_from(folder, TeacherRunConfig.from_dict)
+        check_resumable(folder, "teacher-run")
         if budget is not None:
             extend_budget(folder, budget)
-        cfg = TeacherRunConfig.from_dict(read_config(folder))
+            cfg = dataclasses.replace(cfg, budget=budget)
     else:
         folder = Path(out) if out is not None else Path("runs") / time.strftime("teacher-%Y%m%d-%H%M%S")
         if (folder / "checkpoint.pt").exists():
-            raise FileExistsError(f"{folder} already holds a run; pass --resume {folder} to continue it")
+            raise OutputConflict(f"--out {folder} already holds a run; pass --resume {folder} to continue it")
+        parse_budget(cfg.budget)
         if cfg.init:
             init = (shipped_policy_path("teacher", load_robot(cfg.robot, asset_dir=cfg.asset_dir))
                     if cfg.init == "teacher" else Path(cfg.init).resolve())
@@ -122,6 +126,7 @@ def train_teacher(cfg: TeacherRunConfig | None, out: Path | None = None, resume:
                     raise MissingFileError(f"--init {cfg.init}: no {' or '.join(missing)} there (expected a "
                                             "`bgr train` run folder or a teacher policy file)")
             source = init if init.is_file() else init / "checkpoint.pt"
+            load_checkpoint(source, kind="teacher" if init.is_file() else "teacher-run")   # refused before any world
             cfg = dataclasses.replace(cfg, init=str(init), init_sha256=file_sha256(source))
     trainer = build_trainer(cfg)
     if resume is None:

@@ -22,6 +22,7 @@ from bgr.real.runtime.faults import FaultPlan
 from bgr.real.runtime.supervisor import run
 from bgr.tasks.evaluation import EpisodeOutcome, EvalProtocol, summarize
 from bgr.transfer import CertificateError, require_certificate
+from bgr.io import atomic_write_text
 from bgr.learn.checkpoint import CheckpointError, load_checkpoint
 from bgr.transfer.provenance import checkpoint_path
 from bgr.tasks.grasp_lift import draw_episodes
@@ -151,7 +152,7 @@ def write_results(config: DeployConfig, rc: RuntimeConfig, out: Path, supervisor
                    transport=config.transport, fault=asdict(config.fault), wall_time_s=wall_s,
                    certificate=None if cert is None else str(cert.path), supervisor=supervisor,
                    load_average=os.getloadavg(), timing=_timing(out), outcomes=outcomes)
-    (out / "results.json").write_text(json.dumps(summary, indent=1, default=_json_default))
+    atomic_write_text(out / "results.json", json.dumps(summary, indent=1, default=_json_default))
     return summary
 
 
