@@ -36,6 +36,17 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
     return path
 
 
+def remove_temporaries(folder: str | Path, names) -> list[Path]:
+    """Delete the temporaries that a killed writer of `folder/NAME` (for NAME in `names`) left behind.
+
+    Only for a folder no other process writes to at the same time (a run folder being resumed).
+    """
+    gone = [p for name in names for p in Path(folder).glob(f".{name}.*.tmp")]
+    for p in gone:
+        p.unlink(missing_ok=True)
+    return gone
+
+
 def atomic_write_text(path: str | Path, text: str) -> Path:
     return atomic_write_bytes(path, text.encode())
 

@@ -20,8 +20,10 @@ def register(sub) -> None:
     p.add_argument("--arm", choices=("own", "timer"), default="own",
                    help="own: the method's arm (learned: grasp-score FSM); timer: lift 5 s after engaging")
     p.add_argument("--window", type=positive_float, default=30.0, help="seconds per episode; default: %(default)s")
-    p.add_argument("--before", type=non_negative_float, default=2.0, help="figure: seconds shown before the lift; default: %(default)s")
-    p.add_argument("--after", type=non_negative_float, default=6.0, help="figure: seconds shown after the lift; default: %(default)s")
+    p.add_argument("--before", type=non_negative_float, default=2.0,
+                   help="figure: seconds shown before the lift; default: %(default)s")
+    p.add_argument("--after", type=non_negative_float, default=6.0,
+                   help="figure: seconds shown after the lift; default: %(default)s")
     p.add_argument("--out", type=Path, default=Path("score_analysis"),
                    help="folder for results.json, report.md and score_epsilon.png; default: %(default)s")
     p.set_defaults(execute=run)

@@ -40,12 +40,14 @@ def register(sub) -> None:
     p.add_argument("--steps-per-env", type=positive_int, default=None, help="DAgger rollout length T per iteration")
     p.add_argument("--beta-iterations", type=non_negative_int, default=None,
                    help="iterations over which the teacher-execution probability falls from 1 to 0")
-    p.add_argument("--buffer-size", type=positive_int, default=None, help="aggregated dataset size (most recent samples)")
+    p.add_argument("--buffer-size", type=positive_int, default=None,
+                   help="aggregated dataset size (most recent samples)")
     p.add_argument("--updates", type=positive_int, default=None, help="Adam steps per iteration")
     p.add_argument("--batch-size", type=positive_int, default=None, help="minibatch size")
     p.add_argument("--lr", type=non_negative_float, default=None, help="Adam learning rate")
     randomize_flag(p, "the DAgger rollouts")
-    p.add_argument("--checkpoint-minutes", type=non_negative_float, default=5.0, help="checkpoint period; default: %(default)s")
+    p.add_argument("--checkpoint-minutes", type=non_negative_float, default=5.0,
+                   help="checkpoint period; default: %(default)s")
     p.add_argument("--out", type=Path, default=None, help="run folder (default: runs/student-DATE)")
     p.add_argument("--resume", type=Path, default=None, help="continue the run in this folder exactly")
     p.set_defaults(execute=run)

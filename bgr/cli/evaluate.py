@@ -41,7 +41,8 @@ def register(sub) -> None:
                     help="the paper's Table II: scripted, POLICY with the timer arm, POLICY; static, dynamic and "
                          "workspace columns")
     ev.add_argument("--teacher-row", action="store_true", help="--table2: add a row for the shipped teacher")
-    ev.add_argument("--dynamic-episodes", type=positive_int, default=None, help="--table2: dynamic episodes per row (default 100)")
+    ev.add_argument("--dynamic-episodes", type=positive_int, default=None,
+                    help="--table2: dynamic episodes per row (default 100)")
     ev.add_argument("--cell-episodes", type=positive_int, default=None,
                     help="--table2: workspace episodes per grid cell (default 10)")
     perturb_flag(ev)

@@ -43,7 +43,8 @@ def register(sub) -> None:
     p.add_argument("--mix-backends", nargs="+", default=None, metavar="ENGINE",
                    help="a mixed-engine run: these engines' worlds join --backend's in every PPO iteration "
                         "(--num-envs split evenly); default: none")
-    p.add_argument("--checkpoint-minutes", type=non_negative_float, default=5.0, help="checkpoint period; default: %(default)s")
+    p.add_argument("--checkpoint-minutes", type=non_negative_float, default=5.0,
+                   help="checkpoint period; default: %(default)s")
     p.add_argument("--out", type=Path, default=None, help="run folder (default: runs/teacher-DATE)")
     p.add_argument("--resume", type=Path, default=None, help="continue the run in this folder exactly")
     p.set_defaults(execute=run)

@@ -38,7 +38,8 @@ def register(sub) -> None:
                    help=f"only these sweep cells (names as in the report: {', '.join(SWEEP_NAMES)}); "
                         "'none': the nominal engine matrix only")
     p.add_argument("--seed", type=int, default=0, help="one seed for every cell; default: %(default)s")
-    p.add_argument("--window", type=positive_float, default=None, help="evaluation window in s (default: the protocol's 30 s)")
+    p.add_argument("--window", type=positive_float, default=None,
+                   help="evaluation window in s (default: the protocol's 30 s)")
     p.add_argument("--training-engine", default=None,
                    help="engine the drops are measured against (default: the checkpoint's run config, else mujoco)")
     p.add_argument("--thresholds", type=Path, default=None,

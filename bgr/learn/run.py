@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from bgr.errors import FileFormatError, MissingFileError, UsageError
-from bgr.io import atomic_write_json, atomic_write_text
+from bgr.io import atomic_write_json, atomic_write_text, remove_temporaries
 from bgr.learn.checkpoint import load_checkpoint, save_checkpoint
 
 
@@ -266,6 +266,8 @@ def run_until_budget(folder: Path, trainer, *, run_kind: str, policy_kind: str, 
     frames_budget, seconds_budget = parse_budget(budget)
     robot = trainer.base_env.robot
     stored_s = 0.0
+    if resume:      # a run killed while writing left its half-written temporaries (never read) behind
+        remove_temporaries(folder, ("checkpoint.pt", "policy.pt", "objects.csv", "metrics.csv", "config.json"))
     if resume and (folder / "checkpoint.pt").is_file():
         state = load_checkpoint(folder / "checkpoint.pt", kind=run_kind, robot=robot)
         trainer.load_state_dict(state["trainer"])

@@ -355,10 +355,16 @@ class SimulationStarted(BaseException):
 
 @contextlib.contextmanager
 def no_simulation():
-    """Within: building any physics backend raises SimulationStarted (every world is built by make_backend)."""
+    """Within: building any physics backend (every world is built by make_backend) or starting a process (the
+    runtime of `bgr deploy` simulates in its own processes) raises SimulationStarted."""
+    import multiprocessing.process
+
     import bgr.backends
 
-    original = bgr.backends.backend_class
+    original, start = bgr.backends.backend_class, multiprocessing.process.BaseProcess.start
+
+    def no_process(self):
+        raise SimulationStarted(f"process {self.name} was started: the bad input was not refused before simulating")
 
     def guarded(name):
         cls = original(name)
@@ -368,11 +374,11 @@ def no_simulation():
 
         return type(cls.__name__, (cls,), {"__init__": refuse})
 
-    bgr.backends.backend_class = guarded
+    bgr.backends.backend_class, multiprocessing.process.BaseProcess.start = guarded, no_process
     try:
         yield
     finally:
-        bgr.backends.backend_class = original
+        bgr.backends.backend_class, multiprocessing.process.BaseProcess.start = original, start
 
 
 def argv_of(case: Case, paths: dict[str, str]) -> list[str]:
