@@ -48,4 +48,4 @@ def test_a_killed_command_recovers_to_the_uninterrupted_result(name, tmp_path):
     trial = run_trial(cmd, reference, tmp_path / "trial", kill_moment(cmd, random.Random(f"crash-safe {name}")))
     assert trial.killed, f"{name} finished before the kill moment {trial.at}: the trial proves nothing"
     assert trial.torn_after_kill == [] and trial.torn_after_recovery == []
-    assert trial.different == [], f"after `bgr {trial.recovery}` these differ from an uninterrupted run"
+    assert trial.different == [], f"after {trial.recovery} these differ from an uninterrupted run"

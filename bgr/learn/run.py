@@ -226,9 +226,10 @@ def read_config(folder: Path) -> dict:
 
 def config_from(folder: Path, from_dict):
     """The run config `from_dict(RUN/config.json)`; a FileFormatError naming the folder when fields are wrong."""
+    config = read_config(folder)
     try:
-        return from_dict(read_config(folder))
-    except (KeyError, TypeError) as err:
+        return from_dict(config)
+    except (KeyError, TypeError, ValueError) as err:     # a missing, unknown or out-of-range field
         raise FileFormatError(f"--resume {folder}: config.json is not a configuration of this kind of run "
                               f"({type(err).__name__}: {err})") from None
 

@@ -147,6 +147,7 @@ CASES: tuple[Case, ...] = (
     _c("train", "missing file", "--resume {missing}", "--resume", "{missing}"),
     _c("train", "corrupt file", "--resume {bad_run}", "--resume", "config.json"),
     _c("train", "corrupt file", "--resume {garbage_checkpoint_run}", "checkpoint.pt"),
+    _c("train", "wrong kind of file", "--resume {run}", "--resume", "config.json"),
     _c("train", "file for a folder", "--resume {file}", "--resume", "{file}"),
     # ------------------------------------------------------------------ bgr curves
     _c("curves", "missing file", "{missing}", "{missing}"),
@@ -181,6 +182,7 @@ CASES: tuple[Case, ...] = (
     _c("distill", "missing file", "--teacher {teacher} --init {missing} --out {tmp}/s", "--init", "{missing}"),
     _c("distill", "existing output", "--teacher {teacher} --out {run}", "{run}", "--resume"),
     _c("distill", "missing file", "--resume {missing}", "--resume", "{missing}"),
+    _c("distill", "corrupt file", "--resume {bad_run}", "--resume", "config.json"),
     # ------------------------------------------------------------------ bgr ablate
     _c("ablate", "missing flag", "--blocks controller", "--out"),
     _c("ablate", "existing output", "--out {file}", "--out", "{file}"),

@@ -27,8 +27,9 @@ from pathlib import Path
 
 from .killer import KillAt, count_files, count_lines, run_killed, run_to_end, temporaries, torn_files
 
-# Keys and metrics.csv columns that measure time, not results.
-TIMING_KEYS = {"wall_time_s", "wall_s", "created", "cells_wall_time_s", "finished_at", "load_average"}
+# Keys and metrics.csv columns that measure time, not results; a certificate's signature is a hash over its
+# body, creation time included (certificate_body: every other field is a function of transfer.json).
+TIMING_KEYS = {"wall_time_s", "wall_s", "created", "cells_wall_time_s", "finished_at", "load_average", "signature"}
 TIMING_COLUMNS = ("_s", "_per_s")
 
 
@@ -172,7 +173,8 @@ def run_trial(cmd: Command, reference: dict[str, str], trial: Path, at: KillAt) 
     mine = results_of(cmd, trial)
     different = [k for k in reference if mine[k] != reference[k]]
     return Trial(cmd.name, at, res.killed, res.events_seen, torn_kill, torn_files(out), left, different,
-                 " ".join(recovery[:2]), time.perf_counter() - t0)
+                 "the same command again" if recovery == list(cmd.argv) else f"`bgr {' '.join(recovery)}`",
+                 time.perf_counter() - t0)
 
 
 def reference_of(cmd: Command, root: Path) -> dict[str, str]:
@@ -201,7 +203,7 @@ def main(argv: list[str] | None = None) -> int:
                 all_trials.append(t)
                 print(f"{name} trial {i}: kill after {t.at.events} events + {t.at.delay_s:.3f} s "
                       f"({'killed' if t.killed else 'finished first'}; {t.events_seen} seen), recovery "
-                      f"`bgr {t.recovery}`: {'identical' if not t.different else 'DIFFERENT ' + str(t.different)}"
+                      f"{t.recovery}: {'identical' if not t.different else 'DIFFERENT ' + str(t.different)}"
                       f"{'; TORN ' + str(t.torn_after_kill + t.torn_after_recovery) if not t.ok else ''}"
                       f"; {len(t.temporaries)} temporaries left ({t.seconds:.0f} s)", flush=True)
     finally:
@@ -217,7 +219,7 @@ def summary_table(trials: list[Trial]) -> str:
              "temporaries left after a kill |", "|---|---|---|---|---|---|---|"]
     for name in dict.fromkeys(t.command for t in trials):
         ts = [t for t in trials if t.command == name]
-        recoveries = " / ".join(sorted({f"`bgr {t.recovery}`" for t in ts}))
+        recoveries = " or ".join(sorted({t.recovery for t in ts}))
         lines.append(f"| `bgr {name}` | {len(ts)} | {sum(t.killed for t in ts)} | {recoveries} | "
                      f"{sum(not t.different for t in ts)} of {len(ts)} | "
                      f"{sum(len(t.torn_after_kill) + len(t.torn_after_recovery) for t in ts)} | "
