@@ -17,7 +17,7 @@ RESULTS = Path(__file__).resolve().parents[1] / "docs" / "results"
     (["render", "--video", "x.gif", "--size", "big"], "expected WIDTHxHEIGHT"),
     (["render", "--video", "x.gif", "--size", "33x20"], "even width and height"),
     (["render", "--video", "x.gif", "--policy", "missing.pt"], "student, teacher, scripted or a checkpoint"),
-    (["render", "--video", "x.gif", "--seconds", "0"], "positive duration"),
+    (["render", "--video", "x.gif", "--seconds", "0"], "--seconds: expected a finite number > 0"),
     (["render", "--policy", "student"], "need --video"),
     (["render", "--object", "teapot"], "not in the default set"),
     (["report", "no-such-dir", "--out", "site"], "is not a folder"),
