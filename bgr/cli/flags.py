@@ -6,6 +6,7 @@ Values a flag cannot take are UsageErrors that name the flag (argparse's own err
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
 from bgr.backends import backend_class
@@ -16,15 +17,44 @@ from bgr.tasks.perturbations import Perturbation, parse_perturbation
 EVAL_NUM_ENVS_HELP = f"parallel worlds; episodes stream through them (0: one per episode, at most {DEFAULT_NUM_ENVS})"
 
 
-def positive_int(text: str) -> int:
-    """argparse type: an integer >= 1 (argparse names the flag in its error)."""
+def _int_at_least(text: str, low: int, expected: str) -> int:
     try:
         value = int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
+        raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}") from None
+    if value < low:
+        raise argparse.ArgumentTypeError(f"expected {expected}, got {value}")
     return value
+
+
+def positive_int(text: str) -> int:
+    """argparse type: an integer >= 1 (argparse names the flag in its error)."""
+    return _int_at_least(text, 1, "a positive integer")
+
+
+def non_negative_int(text: str) -> int:
+    """argparse type: an integer >= 0 (0 usually meaning "automatic": all cores, one world per episode)."""
+    return _int_at_least(text, 0, "an integer >= 0")
+
+
+def _finite_float(text: str, ok, expected: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}") from None
+    if not (math.isfinite(value) and ok(value)):
+        raise argparse.ArgumentTypeError(f"expected {expected}, got {text}")
+    return value
+
+
+def positive_float(text: str) -> float:
+    """argparse type: a finite number > 0 (a duration, a rate, a learning rate)."""
+    return _finite_float(text, lambda v: v > 0, "a finite number > 0")
+
+
+def non_negative_float(text: str) -> float:
+    """argparse type: a finite number >= 0."""
+    return _finite_float(text, lambda v: v >= 0, "a finite number >= 0")
 
 
 def backend_flag(parser: argparse.ArgumentParser, default: str = "mujoco") -> None:
@@ -49,8 +79,8 @@ def evaluation_flags(parser: argparse.ArgumentParser, *, policy: str, objects: s
     parser.add_argument("--episodes", type=positive_int, default=episodes,
                         help=(episodes_help or "episodes") + "; default: %(default)s")
     parser.add_argument("--seed", type=int, default=0, help="evaluation seed; default: %(default)s")
-    parser.add_argument("--num-envs", type=int, default=0, help=EVAL_NUM_ENVS_HELP)
-    parser.add_argument("--threads", type=int, default=0, help="engine threads/workers (0: all cores)")
+    parser.add_argument("--num-envs", type=non_negative_int, default=0, help=EVAL_NUM_ENVS_HELP)
+    parser.add_argument("--threads", type=non_negative_int, default=0, help="engine threads/workers (0: all cores)")
 
 
 def perturb_flag(parser: argparse.ArgumentParser) -> None:
