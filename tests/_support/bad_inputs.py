@@ -253,6 +253,13 @@ CASES: tuple[Case, ...] = (
     _c("robots check", "directory for a file", "{dir}", "{dir}"),
     _c("robots check", "corrupt file", "{garbage_yaml}", "{garbage_yaml}"),
     _c("robots check", "unreadable file", "{unreadable}", "{unreadable}", unreadable=True),
+    _c("robots home", "missing file", "{missing}", "{missing}"),
+    _c("robots home", "directory for a file", "{dir}", "{dir}"),
+    _c("robots home", "corrupt file", "{garbage_yaml}", "{garbage_yaml}"),
+    _c("robots home", "negative", "--margin -1 {other_robot}", "--margin"),
+    _c("robots home", "nan", "--margin nan {other_robot}", "--margin"),
+    _c("robots home", "wrong type", "--margin wide {missing}", "--margin"),
+    _c("robots home", "zero", "--starts 0 {missing}", "--starts"),
     _c("backends", "unknown argument", "--verbose", "--verbose"),
 )
 
@@ -341,7 +348,7 @@ def _foreign_robot(path: Path) -> None:
     if not (path.parent / "default").exists():
         shutil.copytree(robots / "default", path.parent / "default")
     text = (robots / "default.yaml").read_text().replace("name: bgr-default", "name: other-robot")
-    path.write_text(text.replace("  kp: 3.0                    # N m/rad", "  kp: 4.0                    # N m/rad"))
+    path.write_text(text + "hand: {kp: 4.0}      # overrides the hand part's 3.0\n")
 
 
 _CUBE_OBJ = """v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1
