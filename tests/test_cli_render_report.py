@@ -1,5 +1,6 @@
 """`bgr render --video` and `bgr report`: user errors exit 2 with `bgr: error:` (no traceback), the site is written."""
 
+import re
 import shutil
 from pathlib import Path
 
@@ -26,7 +27,8 @@ def test_user_errors_exit_2_with_a_message(argv, message, capsys, tmp_path, monk
     monkeypatch.chdir(tmp_path)
     assert main(argv) == 2
     err = capsys.readouterr().err
-    assert err.startswith("bgr: error: ") and message in err and "Traceback" not in err
+    # bgr's own message, or argparse's for a flag its type refuses (`bgr render: error: argument ...`)
+    assert re.search(r"^bgr( render| report)?: error: ", err, re.M) and message in err and "Traceback" not in err
     assert not list(tmp_path.iterdir())                  # nothing written
 
 

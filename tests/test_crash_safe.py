@@ -19,7 +19,7 @@ def test_torn_files_names_each_kind_of_half_written_file(tmp_path):
     """The reader's check can fail: a cut JSON, CSV, PNG and torch file are each named; whole ones are not."""
     import torch
 
-    whole = {"a.json": json.dumps({"x": [1, 2, 3]}).encode(), "b.csv": b"i,x\n1,2\n2,3\n",
+    whole = {"a.json": json.dumps({"x": [1, 2, 3]}).encode(), "b.csv": b"index,value\n1,2\n2,3\n",   # cut at 2/3: a row of one field
              "c.png": b"\x89PNG\r\n\x1a\n" + b"\x00" * 20 + b"IEND\xaeB`\x82"}
     buf = __import__("io").BytesIO()
     torch.save({"w": torch.arange(1000.0)}, buf)

@@ -34,7 +34,7 @@ def _installed(package: str | None) -> bool:
 def _mujoco_palm(spec) -> np.ndarray:
     """World pose of the palm at home from MuJoCo's own kinematics of the composed URDF (one body per link)."""
     from bgr.geometry import quat_to_mat           # optional: only here
-    from tests.test_porting import mujoco_at
+    from test_porting import mujoco_at            # the tests folder is on sys.path (rootdir-relative imports)
     _, m, d = mujoco_at(spec, spec.home)
     body = m.body(spec.hand.palm.link).id
     B, P, M = np.eye(4), np.eye(4), np.eye(4)

@@ -55,7 +55,8 @@ def test_hand_fault_mid_motion_stops_the_arm_and_keeps_the_grip(spec):
             start = safe.start().position
             t0 = clock.now                                    # after the brakes released
             v = np.full(7, 0.4)
-            grip = start[spec.hand_slice] + 0.05
+            # a grip inside the YAML limits (a command past a limit is refused, not clipped: test_real_safety)
+            grip = np.clip(start[spec.hand_slice] + 0.05, spec.hand.group.lower, spec.hand.group.upper)
             commanded = []
             for k in range(1, 400):
                 clock.sleep(DT)
@@ -77,8 +78,7 @@ def test_hand_fault_mid_motion_stops_the_arm_and_keeps_the_grip(spec):
     assert np.abs(np.diff(commanded[-50:], axis=0)).max() == 0.0
     np.testing.assert_allclose(commanded[-1], commanded[98] + v * (0.4 / a_max) / 2, atol=1e-9)
     # the healthy finger servos still hold the grip command, within the YAML limits (2048 ticks = 0 rad)
-    held = np.clip(grip, spec.hand.group.lower, spec.hand.group.upper)
-    grip_ticks = np.round(2048 + held * 4096 / (2 * np.pi)).astype(int)
+    grip_ticks = np.round(2048 + grip * 4096 / (2 * np.pi)).astype(int)
     goals = [servos[s.id].get(servos[s.id].table.goal_position) for s in hx5_d20_servos()]
     assert [g for i, g in enumerate(goals) if i != 5] == [t for i, t in enumerate(grip_ticks) if i != 5]
 
