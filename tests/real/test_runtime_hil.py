@@ -64,7 +64,9 @@ CAUSE = {"loss_100pct": "stale_command"}
 REST_BOUND = {"beyond_limit": SLACK + 0.5 + SLACK}
 
 
-@pytest.mark.parametrize("name", list(FAULTS))
+# Ten seconds a fault (three processes, one held episode): the full suite runs all nine, the fast tier
+# (-m "not slow") the NaN target, which crosses the whole stack (both producers, the layer, the log).
+@pytest.mark.parametrize("name", [n if n == "nan_target" else pytest.param(n, marks=pytest.mark.slow) for n in FAULTS])
 def test_fault_mid_grasp(name, tmp_path):
     plan, bound = FAULTS[name]
     run = tmp_path / name
