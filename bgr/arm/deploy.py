@@ -17,6 +17,7 @@ import numpy as np
 from bgr.arm.fsm import Phase, ReachEngageArm, TrainingArm, TrainingArmConfig
 from bgr.arm.interface import ArmCommand, ArmInput
 from bgr.arm.target import TargetSource
+from bgr.fields import require_non_negative, require_positive
 from bgr.geometry import quat_mul
 
 
@@ -104,12 +105,8 @@ class PickPlaceConfig:
     release_s: float = 0.8
 
     def __post_init__(self) -> None:
-        for name in ("hold_s", "lower_depth", "settle_s", "release_s"):
-            if not getattr(self, name) >= 0:
-                raise ValueError(f"PickPlaceConfig.{name}: must be >= 0, got {getattr(self, name)}")
-        for name in ("arrive_tol", "lower_speed", "rest_tol", "stall_lag", "lower_timeout_s"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"PickPlaceConfig.{name}: must be > 0, got {getattr(self, name)}")
+        require_non_negative(self, "hold_s", "lower_depth", "settle_s", "release_s")
+        require_positive(self, "arrive_tol", "lower_speed", "rest_tol", "stall_lag", "lower_timeout_s")
 
 
 class PickPlaceArm(_PhasedArm):
@@ -263,12 +260,8 @@ class LightbulbConfig:
             raise ValueError(f"LightbulbConfig.angle: must be in (0, pi), got {self.angle}")
         if int(self.repetitions) != self.repetitions or self.repetitions < 1:
             raise ValueError(f"LightbulbConfig.repetitions: must be a positive integer, got {self.repetitions}")
-        for name in ("rate", "rotate_timeout_s", "arrive_tol", "angle_tol", "descend_timeout_s"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"LightbulbConfig.{name}: must be > 0, got {getattr(self, name)}")
-        for name in ("release_s", "clearance"):
-            if not getattr(self, name) >= 0:
-                raise ValueError(f"LightbulbConfig.{name}: must be >= 0, got {getattr(self, name)}")
+        require_positive(self, "rate", "rotate_timeout_s", "arrive_tol", "angle_tol", "descend_timeout_s")
+        require_non_negative(self, "release_s", "clearance")
 
 
 def _yaw(quat: np.ndarray) -> np.ndarray:

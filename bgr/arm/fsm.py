@@ -16,6 +16,7 @@ from enum import IntEnum
 import numpy as np
 
 from bgr.arm.interface import ArmCommand, ArmInput, ArmModule
+from bgr.fields import require_non_negative
 from bgr.geometry import quat_normalize
 
 
@@ -70,9 +71,7 @@ class ReachLiftConfig:
                              f"got {self.palm_quat}")
         if not self.engage_distance > 0:
             raise ValueError(f"{type(self).__name__}.engage_distance: must be > 0, got {self.engage_distance}")
-        for name in ("stall_distance", "stall_speed", "stall_time"):
-            if not getattr(self, name) >= 0:
-                raise ValueError(f"{type(self).__name__}.{name}: must be >= 0, got {getattr(self, name)}")
+        require_non_negative(self, "stall_distance", "stall_speed", "stall_time")
         if not self.h_lift > 0:
             raise ValueError(f"{type(self).__name__}.h_lift: must be > 0, got {self.h_lift}")
 

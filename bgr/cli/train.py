@@ -7,7 +7,6 @@ from pathlib import Path
 
 from bgr.cli.flags import (backend_flag, check_backends, non_negative_float, non_negative_int, objects_mixture_flag,
                            output_folder, positive_int, randomize_flag, robot_flags, run_config_of, spawn_flag)
-from bgr.errors import UsageError
 from bgr.learn.ppo import PPOConfig
 from bgr.learn.train import TeacherRunConfig, check_beta, train_teacher
 from bgr.objects.library import object_mixture
@@ -59,8 +58,6 @@ def teacher_config(ns):
     warmup = ns.critic_warmup
     if warmup is None:
         warmup = 20 if ns.init is not None and (ns.init == "teacher" or Path(ns.init).is_file()) else 0
-    if warmup < 0:
-        raise UsageError(f"--critic-warmup: expected a number of iterations >= 0, got {warmup}")
     if warmup:
         overrides["critic_warmup_iterations"] = warmup
     if overrides:

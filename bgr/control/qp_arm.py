@@ -27,6 +27,7 @@ import osqp
 import scipy.sparse as sp
 
 from bgr.control.collision import LinkCapsule, Obstacle, Plane, capsule_segments
+from bgr.fields import require_non_negative, require_positive
 from bgr.kinematics import SerialChain
 
 _INF = 1e30
@@ -75,13 +76,9 @@ class QPArmConfig:
     polish: bool = True
 
     def __post_init__(self) -> None:
-        for name in ("linear_weight", "angular_weight", "damping", "posture_weight", "posture_gain",
-                     "limit_margin", "min_distance"):
-            if not getattr(self, name) >= 0:
-                raise ValueError(f"QPArmConfig.{name}: must be >= 0, got {getattr(self, name)}")
-        for name in ("eps_abs", "eps_rel", "check_tol"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"QPArmConfig.{name}: must be > 0, got {getattr(self, name)}")
+        require_non_negative(self, "linear_weight", "angular_weight", "damping", "posture_weight", "posture_gain",
+                             "limit_margin", "min_distance")
+        require_positive(self, "eps_abs", "eps_rel", "check_tol")
         if not self.detection_distance > self.min_distance:
             raise ValueError(f"QPArmConfig: detection_distance {self.detection_distance} must exceed "
                              f"min_distance {self.min_distance}")
