@@ -30,6 +30,7 @@ from bgr.learn.policies import resolve_policy
 from bgr.metrics.correlation import rho_summary
 from bgr.metrics.recorder import QualityRecorder
 from bgr.objects.library import object_set
+from bgr.objects.mesh import object_extent
 from bgr.objects.spec import ObjectSpec
 from bgr.provenance import report_path
 from bgr.robot.loader import load_robot
@@ -186,9 +187,12 @@ def _run_chunk(env: GraspLiftEnv, policy, plan: EpisodePlan, rows: np.ndarray, l
         if monitors is not None:
             monitors.update(td, active)
         fault = td["physics_fault"].reshape(-1).numpy()
+        coverage = td.get(("reward_terms", "coverage"), None)     # > 0 while an inner hand link touches the object
         tracker.update(env.episode.steps * dt, td["object_position"].numpy().astype(np.float64),
                        td["goal_position"].numpy().astype(np.float64), env.episode.z_rest,
-                       td["lifting"].reshape(-1).numpy(), fault, td["terminated"].reshape(-1).numpy() & ~fault)
+                       td["lifting"].reshape(-1).numpy(), fault, td["terminated"].reshape(-1).numpy() & ~fault,
+                       engage=td["engage"].reshape(-1).numpy(),
+                       touching=None if coverage is None else coverage.reshape(-1).numpy() > 0)
         finished = tracker.finished
         if monitors is not None and monitors.decides:   # the module's goal ends it; so does a fault or a fall
             finished = monitors.finished | tracker.fault | tracker.ended
@@ -316,6 +320,10 @@ def _summary(outcomes: list[dict], *, task, backend, policy, spec, seed, protoco
     quality = [o.pop("_quality", None) for o in outcomes]
     core = [EpisodeOutcome(**{f.name: o[f.name] for f in fields(EpisodeOutcome)}) for o in outcomes]
     summary = summarize(core)
+    for spec_ in specs:                   # the size next to each object's figures, largest side first
+        if spec_.name in summary["per_object"]:
+            size = sorted(np.round(100 * object_extent(spec_), 1).tolist(), reverse=True)
+            summary["per_object"][spec_.name]["size_cm"] = size
     summary.update(backend=backend, policy=policy, robot=spec.name, seed=seed, protocol=protocol_dict(protocol),
                    **method.provenance, objects=label, object_count=len(specs), arm=arm or "own",
                    perturbation=asdict(perturbation), task=task, bgr_version=bgr.__version__,

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from bgr.io import atomic_write_bytes, atomic_write_json, atomic_write_text
-from bgr.tasks.grasp_lift.evaluation import arm_rows, fault_breakdown, grasped_label
+from bgr.tasks.grasp_lift.evaluation import FAILURE_MODES, arm_rows, fault_breakdown, grasped_label
 
 FIGSIZE = (6.4, 4.8)     # inches; at DPI the PNGs are 640 x 480 pixels
 DPI = 100
@@ -122,6 +122,23 @@ def provenance_rows(s: dict) -> list[tuple[str, str]]:
     return rows
 
 
+def failure_lines(s: dict) -> list[str]:
+    """report.md's "Failures" section: where the failed episodes stopped, in total and per object (most failed first)."""
+    modes = s.get("failure_modes") or {}
+    if not modes:
+        return []
+    lines = ["", "## Failures", "", "| where the failed episodes stopped | episodes |", "|---|---|"]
+    lines += [f"| {FAILURE_MODES.get(k, k)} (`{k}`) | {v} |" for k, v in modes.items()]
+    failed = [(k, e) for k, e in s["per_object"].items() if e.get("failures")]
+    failed.sort(key=lambda ke: (-(ke[1]["episodes"] - ke[1]["grasped"]), ke[0]))
+    lines += ["", "| object | size (cm) | failed / episodes | where they stopped |", "|---|---|---|---|"]
+    for name, e in failed:
+        size = " x ".join(f"{v:g}" for v in e.get("size_cm", [])) or "?"
+        where = ", ".join(f"{k} {v}" for k, v in sorted(e["failures"].items(), key=lambda kv: (-kv[1], kv[0])))
+        lines.append(f"| {name} | {size} | {e['episodes'] - e['grasped']} / {e['episodes']} | {where} |")
+    return lines
+
+
 def report_markdown(s: dict, figures: list[str]) -> str:
     """report.md of one evaluation."""
     tth = s["time_to_hold_s"]
@@ -147,6 +164,7 @@ def report_markdown(s: dict, figures: list[str]) -> str:
         r = s["rho"]
         lines += ["| Spearman rho (score vs epsilon) | " + ", ".join(
             f"{k} {v:.2f}" if isinstance(v, float) else f"{k} {v}" for k, v in r.items()) + " |"]
+    lines += failure_lines(s)
     lines += ["", "## Provenance", "", "| | |", "|---|---|"]
     lines += [f"| {k} | {v} |" for k, v in provenance_rows(s)]
     if figures:

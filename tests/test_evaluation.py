@@ -88,3 +88,51 @@ def test_fault_reasons_are_counted_and_shown_apart_from_success():
     assert line.endswith("3  (MuJoCo warning BADQACC: 2, joint faster than 1000.0 rad/s: 1)")
     summary.update(policy="p", backend="mujoco", robot="r", seed=0, wall_time_s=1.0)
     assert "| physics faults | 3  (MuJoCo warning BADQACC: 2" in report_markdown(summary, [])
+
+
+def staged(engage, touching, lifting, heights):
+    """Outcome of a synthetic episode given per-step engage, contact, lift phase and object height."""
+    tracker = EpisodeTracker(1, EvalProtocol(), DT)
+    for k, (e, c, lift, z) in enumerate(zip(engage, touching, lifting, heights)):
+        tracker.update((k + 1) * DT, np.array([[0.5, 0.0, z]]), GOAL, Z_REST, np.array([lift]), np.array([False]),
+                       engage=np.array([e]), touching=np.array([c]))
+    return tracker.outcomes(["obj"])[0]
+
+
+def test_failure_mode_names_the_last_stage_a_failed_episode_reached():
+    from bgr.tasks.grasp_lift.evaluation import failure_mode
+    n, z0 = 40, Z_REST[0]
+    off, on = [False] * n, [True] * n
+    assert failure_mode(staged(off, off, off, [z0] * n)) == "never_engaged"
+    assert failure_mode(staged(on, off, off, [z0] * n)) == "no_contact"
+    assert failure_mode(staged(on, on, off, [z0] * n)) == "no_lift"
+    # A lift that raises the object 2 cm (below the protocol's 3 cm) slipped; one that reached 8 cm dropped it.
+    assert failure_mode(staged(on, on, on, [z0 + 0.02] * n)) == "slipped_at_lift"
+    dropped = staged(on, on, on, [z0 + 0.08] * 5 + [z0] * (n - 5))
+    assert failure_mode(dropped) == "dropped" and np.isclose(dropped.max_lift_m, 0.08)
+    held = staged(on, on, on, [0.2] * n)
+    assert held.success and failure_mode(held) == ""
+    # Without the engage / contact signals the stage before a lift is unknown, never guessed.
+    assert failure_mode(run([[0.5, 0.0, z0]] * n, lifting=off)) == "unknown"
+
+
+def test_failure_modes_are_counted_per_object_and_in_total():
+    z0 = Z_REST[0]
+    a = staged([False] * 10, [False] * 10, [False] * 10, [z0] * 10)
+    b = staged([True] * 10, [True] * 10, [True] * 10, [z0 + 0.01] * 10)
+    s = summarize([a, b, EpisodeOutcome("obj", True, 1.0, 1, 1, False)])
+    assert s["failure_modes"] == {"never_engaged": 1, "slipped_at_lift": 1}
+    assert s["per_object"]["obj"] == {"episodes": 3, "grasped": 1,
+                                      "failures": {"never_engaged": 1, "slipped_at_lift": 1}}
+
+
+def test_report_lists_failed_objects_with_their_size_and_where_they_stopped():
+    from bgr.report import failure_lines
+    s = {"failure_modes": {"slipped_at_lift": 3, "no_lift": 1},
+         "per_object": {"box": {"episodes": 4, "grasped": 0, "size_cm": [21.0, 15.8, 6.0],
+                                "failures": {"slipped_at_lift": 3, "no_lift": 1}},
+                        "ball": {"episodes": 4, "grasped": 4}}}
+    text = "\n".join(failure_lines(s))
+    assert "| box | 21 x 15.8 x 6 | 4 / 4 | slipped_at_lift 3, no_lift 1 |" in text
+    assert "ball" not in text
+    assert failure_lines({"failure_modes": {}, "per_object": {}}) == []

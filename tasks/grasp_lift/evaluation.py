@@ -35,6 +35,10 @@ class EpisodeOutcome:
     episode: int = -1              # index in the evaluation's episode plan (-1: not from a plan)
     cell: int = -1                 # workspace-grid cell of the spawn position (-1: not a workspace run)
     fault_reason: str = ""         # why the episode faulted, in the engine's words ('' without a fault)
+    engaged: bool | None = None    # the arm engaged the hand at some step (None: the caller did not say)
+    touched: bool | None = None    # an inner hand link touched the object at some step (None: not observed)
+    max_lift_m: float = float("nan")   # the object's highest point above its rest height during the episode
+    fell: bool = False             # the episode ended early without a fault: the object fell off the table
 
     @property
     def regrasps(self) -> int:
@@ -56,6 +60,10 @@ class EpisodeTracker:
     fault: np.ndarray = field(init=False)
     ended: np.ndarray = field(init=False)
     was_lifting: np.ndarray = field(init=False)
+    engaged: np.ndarray = field(init=False)
+    touched: np.ndarray = field(init=False)
+    max_lift: np.ndarray = field(init=False)
+    observed: set = field(init=False)       # which of "engage", "touching" the caller reports
 
     def __post_init__(self) -> None:
         N = self.num_envs
@@ -66,6 +74,10 @@ class EpisodeTracker:
         self.fault = np.zeros(N, dtype=bool)
         self.ended = np.zeros(N, dtype=bool)
         self.was_lifting = np.zeros(N, dtype=bool)
+        self.engaged = np.zeros(N, dtype=bool)
+        self.touched = np.zeros(N, dtype=bool)
+        self.max_lift = np.full(N, -np.inf)
+        self.observed = set()
 
     @property
     def succeeded(self) -> np.ndarray:
@@ -86,13 +98,19 @@ class EpisodeTracker:
         self.fault[ids] = False
         self.ended[ids] = False
         self.was_lifting[ids] = False
+        self.engaged[ids] = False
+        self.touched[ids] = False
+        self.max_lift[ids] = -np.inf
 
     def update(self, t, object_pos: np.ndarray, goal: np.ndarray, z_rest: np.ndarray,
-               lifting: np.ndarray, fault: np.ndarray, ended: np.ndarray | None = None) -> None:
+               lifting: np.ndarray, fault: np.ndarray, ended: np.ndarray | None = None,
+               engage: np.ndarray | None = None, touching: np.ndarray | None = None) -> None:
         """Record the state at time t (s since the episode started; a scalar or one per world) for every world.
 
         `ended` marks episodes that terminated without a fault (the object fell): they fail, and
-        nothing that happens in that world afterwards counts.
+        nothing that happens in that world afterwards counts. `engage` (the arm's signal) and
+        `touching` (an inner hand link on the object), where given, let `failure_mode` say where a
+        failed episode stopped.
         """
         t = np.broadcast_to(np.asarray(t, dtype=np.float64), (self.num_envs,))
         live = ~self.finished
@@ -101,10 +119,18 @@ class EpisodeTracker:
         if ended is not None:
             self.ended |= ended & live
             live &= ~ended
+        if engage is not None:
+            self.observed.add("engage")
+            self.engaged |= engage & live
+        if touching is not None:
+            self.observed.add("touching")
+            self.touched |= touching & live
+        lift = object_pos[:, 2] - z_rest
+        self.max_lift[live] = np.maximum(self.max_lift[live], lift[live])
         self.attempts += (lifting & ~self.was_lifting & live)
         self.was_lifting = lifting.copy()
         inside = ((np.linalg.norm(object_pos - goal, axis=1) < self.protocol.success_radius)
-                  & (object_pos[:, 2] - z_rest > self.protocol.min_lift))
+                  & (lift > self.protocol.min_lift))
         start = live & inside & np.isnan(self.hold_start)
         self.hold_start[start] = t[start] - self.dt      # the object entered the region during this step
         self.hold_start[live & ~inside] = np.nan
@@ -117,17 +143,56 @@ class EpisodeTracker:
         """The outcome so far of world i's episode."""
         return EpisodeOutcome(object_name, bool(self.succeeded[i]), float(self.success_time[i]),
                               int(self.attempts[i]), int(self.success_attempt[i]), bool(self.fault[i]),
-                              episode, cell)
+                              episode, cell,
+                              engaged=bool(self.engaged[i]) if "engage" in self.observed else None,
+                              touched=bool(self.touched[i]) if "touching" in self.observed else None,
+                              max_lift_m=float(self.max_lift[i]) if np.isfinite(self.max_lift[i]) else float("nan"),
+                              fell=bool(self.ended[i]))
 
     def outcomes(self, object_names: list[str]) -> list[EpisodeOutcome]:
         return [self.outcome(i, object_names[i]) for i in range(self.num_envs)]
+
+
+FAILURE_MODES = {
+    "never_engaged": "the arm never engaged the hand (the palm stopped short of its target, not still)",
+    "no_contact": "engaged, but no inner hand link touched the object",
+    "no_lift": "touched, but the score never called a lift",
+    "slipped_at_lift": "lifted, but the object stayed on the table (slips at lift-off)",
+    "dropped": "the object left the table but was never held 2 s in the goal region",
+    "fell": "the object fell off the table",
+    "unknown": "the run did not record where the episode stopped",
+}
+
+
+def failure_mode(o: EpisodeOutcome, min_lift: float = EvalProtocol.min_lift) -> str:
+    """Where a failed episode stopped, as a key of FAILURE_MODES: '' for a success or a physics fault.
+
+    The stages are checked from the last the episode reached back to the first: fall, lift-off,
+    hold, lift call, contact, engage.
+    """
+    if o.success or o.physics_fault:
+        return ""
+    if o.fell:
+        return "fell"
+    if o.attempts > 0:
+        if not np.isfinite(o.max_lift_m):
+            return "unknown"
+        return "slipped_at_lift" if o.max_lift_m <= min_lift else "dropped"
+    if o.engaged is not True and o.engaged is not False:     # None, or nan from a JSON round trip
+        return "unknown"
+    if not o.engaged:
+        return "never_engaged"
+    if o.touched is False:
+        return "no_contact"
+    return "no_lift" if o.touched else "unknown"
 
 
 def summarize(outcomes: list[EpisodeOutcome]) -> dict:
     """The paper's figures over episodes without a physics fault; rates are fractions in [0, 1].
 
     Re-grasps (attempts - 1 per episode): their mean, the episodes with at least one, and the
-    successes that came after at least one re-grasp (the re-grasp ability of Table II).
+    successes that came after at least one re-grasp (the re-grasp ability of Table II). Failed
+    episodes are counted by `failure_mode`, in total and per object.
     """
     valid = [o for o in outcomes if not o.physics_fault]
     attempts = sum(o.attempts for o in valid)
@@ -138,6 +203,14 @@ def summarize(outcomes: list[EpisodeOutcome]) -> dict:
         entry = per_object.setdefault(o.object_name, {"episodes": 0, "grasped": 0})
         entry["episodes"] += 1
         entry["grasped"] += int(o.success)
+        mode = failure_mode(o)
+        if mode:
+            entry.setdefault("failures", {})
+            entry["failures"][mode] = entry["failures"].get(mode, 0) + 1
+    modes: dict[str, int] = {}
+    for e in per_object.values():
+        for k, v in e.get("failures", {}).items():
+            modes[k] = modes.get(k, 0) + v
     reasons: dict[str, int] = {}
     for o in outcomes:
         if o.physics_fault:
@@ -155,6 +228,7 @@ def summarize(outcomes: list[EpisodeOutcome]) -> dict:
         "regrasps_mean": float(np.mean(regrasps)) if regrasps else 0.0,
         "episodes_with_regrasp": sum(r > 0 for r in regrasps),
         "successes_after_regrasp": sum(o.success and o.regrasps > 0 for o in valid),
+        "failure_modes": dict(sorted(modes.items(), key=lambda kv: (-kv[1], kv[0]))),
         "per_object": per_object,
     }
 
