@@ -320,10 +320,11 @@ def _summary(outcomes: list[dict], *, task, backend, policy, spec, seed, protoco
     quality = [o.pop("_quality", None) for o in outcomes]
     core = [EpisodeOutcome(**{f.name: o[f.name] for f in fields(EpisodeOutcome)}) for o in outcomes]
     summary = summarize(core)
-    for spec_ in specs:                   # the size next to each object's figures, largest side first
+    for spec_ in specs:                   # size (largest side first) and mass next to each object's figures
         if spec_.name in summary["per_object"]:
-            size = sorted(np.round(100 * object_extent(spec_), 1).tolist(), reverse=True)
-            summary["per_object"][spec_.name]["size_cm"] = size
+            summary["per_object"][spec_.name].update(
+                size_cm=sorted(np.round(100 * object_extent(spec_), 1).tolist(), reverse=True),
+                mass_kg=round(float(spec_.mass), 3))
     summary.update(backend=backend, policy=policy, robot=spec.name, seed=seed, protocol=protocol_dict(protocol),
                    **method.provenance, objects=label, object_count=len(specs), arm=arm or "own",
                    perturbation=asdict(perturbation), task=task, bgr_version=bgr.__version__,

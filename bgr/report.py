@@ -131,11 +131,12 @@ def failure_lines(s: dict) -> list[str]:
     lines += [f"| {FAILURE_MODES.get(k, k)} (`{k}`) | {v} |" for k, v in modes.items()]
     failed = [(k, e) for k, e in s["per_object"].items() if e.get("failures")]
     failed.sort(key=lambda ke: (-(ke[1]["episodes"] - ke[1]["grasped"]), ke[0]))
-    lines += ["", "| object | size (cm) | failed / episodes | where they stopped |", "|---|---|---|---|"]
+    lines += ["", "| object | size (cm) | mass (kg) | failed / episodes | where they stopped |", "|---|---|---|---|---|"]
     for name, e in failed:
         size = " x ".join(f"{v:g}" for v in e.get("size_cm", [])) or "?"
         where = ", ".join(f"{k} {v}" for k, v in sorted(e["failures"].items(), key=lambda kv: (-kv[1], kv[0])))
-        lines.append(f"| {name} | {size} | {e['episodes'] - e['grasped']} / {e['episodes']} | {where} |")
+        lines.append(f"| {name} | {size} | {e.get('mass_kg', '?')} | {e['episodes'] - e['grasped']} / {e['episodes']} "
+                     f"| {where} |")
     return lines
 
 

@@ -129,10 +129,10 @@ def test_failure_modes_are_counted_per_object_and_in_total():
 def test_report_lists_failed_objects_with_their_size_and_where_they_stopped():
     from bgr.report import failure_lines
     s = {"failure_modes": {"slipped_at_lift": 3, "no_lift": 1},
-         "per_object": {"box": {"episodes": 4, "grasped": 0, "size_cm": [21.0, 15.8, 6.0],
+         "per_object": {"box": {"episodes": 4, "grasped": 0, "size_cm": [21.0, 15.8, 6.0], "mass_kg": 0.411,
                                 "failures": {"slipped_at_lift": 3, "no_lift": 1}},
                         "ball": {"episodes": 4, "grasped": 4}}}
     text = "\n".join(failure_lines(s))
-    assert "| box | 21 x 15.8 x 6 | 4 / 4 | slipped_at_lift 3, no_lift 1 |" in text
+    assert "| box | 21 x 15.8 x 6 | 0.411 | 4 / 4 | slipped_at_lift 3, no_lift 1 |" in text
     assert "ball" not in text
     assert failure_lines({"failure_modes": {}, "per_object": {}}) == []
