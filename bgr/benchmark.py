@@ -1,7 +1,9 @@
 """`bgr bench`: backend physics throughput against the engine's raw loop, and env policy steps/s.
 
-The env's physics share is measured two ways: directly (time inside backend.step over the loop's
-time) and as the env's physics steps/s over the backend's held-posture rate of the same round.
+The env's physics share is measured directly (time inside backend.step over the loop's time) and as
+the env's physics steps/s over the backend's rate of the same round, with the robot held still and
+with it moving as in an episode (an engine whose solver stops early once converged, such as
+Bullet's, steps a held robot several times faster than a moving one).
 
 All figures come from one run on one machine, measured side by side, so their ratios are
 meaningful where absolute numbers are not.
@@ -61,6 +63,47 @@ class _HeldBackend:
         return calls * self.steps_per_call / elapsed
 
 
+ARM_AMPLITUDE, ARM_HZ = 0.1, 0.5          # rad, Hz: the moving bench's arm swing about home
+
+
+def moving_trajectory(robot, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """One period (T, nq) of joint targets and velocities at physics step dt: the hand closes and opens
+    between its pre-grasp and closed postures (a cosine blend, at most v_max) while the arm swings
+    ARM_AMPLITUDE about home at ARM_HZ; the period is a whole number of arm swings."""
+    hand = robot.hand
+    delta = (hand.pregrasp if hand.close is None else hand.close) - hand.pregrasp
+    # The blend's peak joint speed is pi |delta| / period: at least 2 s, and slow enough for v_max.
+    period = np.ceil(max(2.0, np.pi * np.abs(delta).max() / hand.v_max) * ARM_HZ) / ARM_HZ
+    t = np.arange(int(round(period / dt))) * dt
+    w_hand, w_arm = 2.0 * np.pi / period, 2.0 * np.pi * ARM_HZ
+    q = np.tile(robot.home, (len(t), 1))
+    qd = np.zeros_like(q)
+    q[:, robot.hand_slice] = hand.pregrasp + 0.5 * (1.0 - np.cos(w_hand * t))[:, None] * delta
+    qd[:, robot.hand_slice] = 0.5 * w_hand * np.sin(w_hand * t)[:, None] * delta
+    q[:, robot.arm_slice] += ARM_AMPLITUDE * np.sin(w_arm * t)[:, None]
+    qd[:, robot.arm_slice] = ARM_AMPLITUDE * w_arm * np.cos(w_arm * t)[:, None]
+    return q, qd
+
+
+class _MovingBackend(_HeldBackend):
+    """The held backend's worlds with the robot moving as in an episode (`moving_trajectory`)."""
+
+    def __init__(self, backend_name: str, scene: SceneSpec, num_envs: int, threads: int):
+        super().__init__(backend_name, scene, num_envs, threads)
+        self.trajectory, self.call, self.num_envs = moving_trajectory(scene.robot, scene.physics.dt), 0, num_envs
+
+    def _next(self) -> tuple[np.ndarray, np.ndarray]:
+        q, qd = self.trajectory
+        k = (self.call * STEPS_PER_CALL + np.arange(STEPS_PER_CALL)) % len(q)
+        self.call += 1
+        return (np.broadcast_to(q[k], (self.num_envs, *q[k].shape)),
+                np.broadcast_to(qd[k], (self.num_envs, *qd[k].shape)))
+
+    def rate(self, seconds: float) -> float:
+        calls, elapsed, _ = _timed(lambda: self.backend.step(*self._next()), seconds)
+        return calls * self.steps_per_call / elapsed
+
+
 class _PhysicsClock:
     """Adds up the wall time spent inside one backend's `step`: an env's physics time, measured directly."""
 
@@ -111,9 +154,10 @@ def measure(backend_name: str, scene: SceneSpec, num_envs: int, env_sizes: tuple
     raw_world = make_backend(backend_name, scene, 1, num_threads=1)
     one = _HeldBackend(backend_name, scene, num_envs, 1)
     two = _HeldBackend(backend_name, scene, num_envs, 2)
+    moving = _MovingBackend(backend_name, scene, num_envs, 2)
     envs = {}
     nstep = max(200, int(2000 * seconds))
-    samples = {"raw": [], "one": [], "two": [], **{f"env{n}": [] for n in env_sizes},
+    samples = {"raw": [], "one": [], "two": [], "moving": [], **{f"env{n}": [] for n in env_sizes},
                **{f"env{n}_share": [] for n in env_sizes}}
     try:
         for n in env_sizes:
@@ -123,23 +167,27 @@ def measure(backend_name: str, scene: SceneSpec, num_envs: int, env_sizes: tuple
             samples["raw"].append(raw_world.raw_step_rate(nstep))
             samples["one"].append(one.rate(seconds))
             samples["two"].append(two.rate(seconds))
+            samples["moving"].append(moving.rate(seconds))
             for n, env in envs.items():
                 rate, share = env.rate(seconds)
                 samples[f"env{n}"].append(rate)
                 samples[f"env{n}_share"].append(share)
     finally:
-        for b in (raw_world, one.backend, two.backend, *envs.values()):
+        for b in (raw_world, one.backend, two.backend, moving.backend, *envs.values()):
             b.close()
     r = {k: np.asarray(v) for k, v in samples.items()}
     med = lambda x: float(np.median(x))  # noqa: E731
     env = [{"num_envs": n, "policy_steps_per_s": med(r[f"env{n}"]), "physics_share": med(r[f"env{n}_share"]),
-            "physics_share_vs_backend": med(r[f"env{n}"] * STEPS_PER_CALL / r["two"])} for n in env_sizes]
+            "physics_share_vs_backend": med(r[f"env{n}"] * STEPS_PER_CALL / r["two"]),
+            "physics_share_vs_moving_backend": med(r[f"env{n}"] * STEPS_PER_CALL / r["moving"])} for n in env_sizes]
     return {
         "raw_steps_per_s": med(r["raw"]),
         "backend_steps_per_s": med(r["one"]),
         "backend_two_core_steps_per_s": med(r["two"]),
         "ratio_vs_raw": med(r["one"] / r["raw"]),
         "two_core_speedup": med(r["two"] / r["one"]),
+        "backend_moving_steps_per_s": med(r["moving"]),
+        "moving_vs_held": med(r["moving"] / r["two"]),
         "env": env,
         "env_policy_steps_per_s": env[0]["policy_steps_per_s"],
         "rounds": {k: v.tolist() for k, v in r.items()},
@@ -174,7 +222,10 @@ def format_bench(r: dict) -> str:
         f"   ({r['ratio_vs_raw']:.2f}x raw)",
         f"  backend, 2 threads                    {r['backend_two_core_steps_per_s']:>10.0f} physics steps/s"
         f"   ({r['two_core_speedup']:.2f}x one thread)",
+        f"  backend, 2 threads, robot moving      {r['backend_moving_steps_per_s']:>10.0f} physics steps/s"
+        f"   ({r['moving_vs_held']:.2f}x held)",
         *(f"  GraspLiftEnv, {e['num_envs']:>3} worlds, 2 threads   {e['policy_steps_per_s']:>10.0f} policy steps/s"
-          f"   (physics {e['physics_share']:.0%} of the time; "
-          f"{e['physics_share_vs_backend']:.0%} of the backend's 2-thread rate)" for e in r["env"]),
+          f"   (physics {e['physics_share']:.0%} of the time; of the backend's 2-thread rate: "
+          f"{e['physics_share_vs_backend']:.0%} held, {e['physics_share_vs_moving_backend']:.0%} moving)"
+          for e in r["env"]),
     ])
