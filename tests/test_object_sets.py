@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import json
+import os
 import re
+import signal
 
 import numpy as np
 import pytest
@@ -275,7 +277,7 @@ def test_import_is_cached_by_content(tmp_path, monkeypatch):
 
 
 def test_coacd_failure_falls_back_to_one_hull_with_a_warning(tmp_path, monkeypatch):
-    coacd = pytest.importorskip("coacd")
+    pytest.importorskip("coacd")
     src = tmp_path / "src"
     src.mkdir()
     _l_shape().export(src / "ell.stl")
@@ -283,10 +285,24 @@ def test_coacd_failure_falls_back_to_one_hull_with_a_warning(tmp_path, monkeypat
     def boom(*a, **k):
         raise RuntimeError("synthetic failure")
 
-    monkeypatch.setattr(coacd, "run_coacd", boom)
+    monkeypatch.setattr(importer, "run_isolated", boom)      # what run_isolated raises for a failure in the child
     with pytest.warns(UserWarning, match=r"ell\.stl: coacd failed .*synthetic failure.*one convex hull"):
         (ell,) = import_folder(src)
     assert len(ell.parts) == 1 and object_volume(ell) > 1.2 * L_VOLUME      # the hull fills the L's corner
+
+
+def _crash(conn):
+    os.kill(os.getpid(), signal.SIGSEGV)          # what CoACD's C++ did on some random_urdfs blobs
+
+
+def _answer(x, conn):
+    conn.send(x * 2)
+
+
+def test_a_crash_in_the_decomposer_process_is_an_error_naming_the_signal_not_the_end_of_bgr():
+    assert importer.run_isolated(_answer, 21) == 42
+    with pytest.raises(RuntimeError, match=r"killed by signal 11 \(SIGSEGV\)"):
+        importer.run_isolated(_crash)
 
 
 @pytest.mark.parametrize("name, content, problem", [

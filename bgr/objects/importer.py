@@ -26,8 +26,10 @@ from __future__ import annotations
 
 import hashlib
 import json
+import multiprocessing
 import os
 import shutil
+import signal
 import warnings
 import xml.etree.ElementTree as ET
 from concurrent.futures import ProcessPoolExecutor
@@ -171,28 +173,66 @@ def _coacd_version() -> str:
         return "coacd-none"
 
 
+def _coacd_child(vertices: np.ndarray, faces: np.ndarray, kwargs: dict, conn) -> None:
+    """Runs in a child process: CoACD's parts (vertex arrays), or the text of the exception it raised."""
+    try:
+        import coacd
+
+        coacd.set_log_level("error")
+        conn.send([np.asarray(v, float) for v, _ in coacd.run_coacd(coacd.Mesh(vertices, faces), **kwargs)])
+    except Exception as exc:       # coacd raises RuntimeError and others from C++
+        conn.send(f"{type(exc).__name__}: {exc}")
+    finally:
+        conn.close()
+
+
+def run_isolated(target, *args):
+    """`target(*args, conn)` in a child process; what it sends back. CoACD's C++ can crash on some meshes
+    (a segfault on a few of pybullet's random_urdfs blobs): in a child, a crash is a RuntimeError that
+    names the signal instead of the end of `bgr` with no message."""
+    ctx = multiprocessing.get_context("forkserver")
+    recv, send = ctx.Pipe(duplex=False)
+    child = ctx.Process(target=target, args=(*args, send), daemon=True)
+    child.start()
+    send.close()
+    try:
+        result = recv.recv()
+    except EOFError:                # the child died before sending anything
+        result = None
+    finally:
+        recv.close()
+        child.join()
+    if result is None:
+        code = child.exitcode
+        how = (f"killed by signal {-code} ({signal.Signals(-code).name})" if code is not None and code < 0
+               else f"exit code {code}")
+        raise RuntimeError(f"the decomposer's process ended without a result ({how})")
+    return result
+
+
 def _decompose(mesh: trimesh.Trimesh, opts: ImportOptions, source: Path, notes: list[str]) -> list[np.ndarray]:
     """Convex parts of a mesh as vertex arrays: CoACD, or one hull (and a note saying why)."""
     hull = mesh.convex_hull
     if not opts.decompose or (mesh.is_watertight and mesh.volume >= (1.0 - 1e-6) * hull.volume):
         return [np.asarray(hull.vertices)]          # asked for, or already convex: its hull exactly
     try:
-        import coacd
+        import coacd  # noqa: F401  (run in a child process: run_isolated)
     except ImportError:
         notes.append(f"{source}: coacd is not installed (pip install 'bgr[objects]'); {_FALLBACK}")
         return [np.asarray(hull.vertices)]
+    kwargs = dict(threshold=opts.threshold, max_convex_hull=opts.max_parts,
+                  preprocess_mode="off" if mesh.is_watertight else "on", resolution=1000,
+                  mcts_iterations=50, mcts_nodes=10, mcts_max_depth=2, seed=0)
     try:
-        coacd.set_log_level("error")
-        parts = coacd.run_coacd(coacd.Mesh(np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int64)),
-                                threshold=opts.threshold, max_convex_hull=opts.max_parts,
-                                preprocess_mode="off" if mesh.is_watertight else "on", resolution=1000,
-                                mcts_iterations=50, mcts_nodes=10, mcts_max_depth=2, seed=0)
-        out = [np.asarray(v, float) for v, _ in parts if len(v) >= 4]
+        parts = run_isolated(_coacd_child, np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int64), kwargs)
+        if isinstance(parts, str):
+            raise RuntimeError(parts)
+        out = [v for v in parts if len(v) >= 4]
         if not out:
             raise RuntimeError("no part with 4 or more vertices")
         return out
-    except Exception as exc:       # coacd raises RuntimeError and others from C++
-        notes.append(f"{source}: coacd failed ({type(exc).__name__}: {exc}); {_FALLBACK}")
+    except RuntimeError as exc:
+        notes.append(f"{source}: coacd failed ({exc}); {_FALLBACK}")
         return [np.asarray(hull.vertices)]
 
 
