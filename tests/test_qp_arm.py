@@ -207,3 +207,18 @@ def test_dls_path_is_bit_identical_and_qp_is_selected_by_the_config():
         LowLevelConfig(arm_controller="pinv")
     with pytest.raises(ValueError, match="qp_arm"):
         _controller(cfg, qp_arm=qp_ctrl.qp_arm)
+
+
+def test_bench_qp_command_times_converged_steps(tmp_path, capsys):
+    """`bgr bench --qp`: every timed step is one the QP solved (status OK), and its figures land in bench.json."""
+    import json
+
+    from bgr.cli import main
+
+    assert main(["bench", "--qp", "--qp-steps", "40", "--out", str(tmp_path)]) == 0
+    result = json.loads((tmp_path / "bench.json").read_text())
+    assert result["steps"] == 40 and sum(result["status"].values()) == 40
+    assert result["status"]["OK"] == 40
+    assert 0 < result["osqp_ms"]["median"] <= result["osqp_ms"]["p99"]
+    assert result["step_ms"]["median"] >= result["osqp_ms"]["median"]
+    assert "median" in capsys.readouterr().out

@@ -22,9 +22,9 @@ from bgr.kinematics import palm_chain
 from bgr.robot.loader import load_robot
 
 
-def bench_qp(steps: int = 1000, seed: int = 0, robot: str = "default") -> dict:
+def bench_qp(steps: int = 1000, seed: int = 0, robot: str = "default", asset_dir=None) -> dict:
     """Per-step wall times (ms) of the whole QP step and of OSQP alone, with status counts."""
-    spec = load_robot(robot)
+    spec = load_robot(robot, asset_dir=asset_dir)
     chain = palm_chain(spec)
     cfg = LowLevelConfig()
     obstacles = [Box([0.5, 0.0, 0.2], [0.05, 0.05, 0.02]), Sphere([0.4, 0.15, 0.25], 0.04),
@@ -56,6 +56,17 @@ def bench_qp(steps: int = 1000, seed: int = 0, robot: str = "default") -> dict:
         "status": {s.name: status.count(int(s)) for s in QPStatus},
         "machine": f"{platform.processor() or platform.machine()}, {platform.python_version()}",
     }
+
+
+def format_qp_bench(result: dict) -> str:
+    """The terminal table of bench_qp's figures."""
+    s, o = result["step_ms"], result["osqp_ms"]
+    status = ", ".join(f"{k} {v}" for k, v in result["status"].items() if v)
+    return "\n".join([
+        f"QP arm, {result['steps']} control steps, {result['rows']} constraint rows ({result['machine']})",
+        f"  OSQP update + solve ({result['osqp_steps']} steps with active rows): median {o['median']:.2f} ms, p99 {o['p99']:.2f} ms",
+        f"  whole QP step (FK, Jacobian, distances, rows, solve):  median {s['median']:.2f} ms, p99 {s['p99']:.2f} ms",
+        f"  status: {status}"])
 
 
 def main(argv=None) -> None:
