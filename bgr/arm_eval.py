@@ -12,10 +12,11 @@ Monitors watch every world of an evaluation env step by step (pure bookkeeping o
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
+from bgr.arm.fsm import TrainingArm
 from bgr.arm.deploy import LightbulbArm, LightbulbConfig, PickPlaceArm, PickPlaceConfig, TrackingArm
 from bgr.arm.target import ScriptedTargetSource
 from bgr.envs.deployment import Deployment
@@ -29,7 +30,11 @@ OBSTACLE_STREAM, PLACE_STREAM = 2, 3                          # episode_rng stre
 
 @dataclass(frozen=True)
 class ArmEval:
-    """The arm side of an evaluation: module, controller, scene, smoothing (None: on for deployment modules only)."""
+    """The arm side of an evaluation: module, controller, scene, smoothing (None: on for deployment modules only).
+
+    smoothed_approach_height: the Ruckig-smoothed training FSM reaches this far (m) above its reach
+    target first and descends from there (ReachLiftConfig.approach_height); the unsmoothed one never does.
+    """
 
     arm: str = "fsm"
     arm_controller: str = "dls"
@@ -40,6 +45,7 @@ class ArmEval:
     place_radius: float = 0.03
     min_place_move: float = 0.10
     min_fraction: float = 0.5
+    smoothed_approach_height: float = 0.05
 
     def __post_init__(self) -> None:
         if self.arm not in ARM_MODULES:
@@ -50,6 +56,8 @@ class ArmEval:
             raise ValueError("arm 'lightbulb' needs scene 'bulb' (the bulb in its socket)")
         if self.smooth_arm is False and self.arm in DEPLOYMENT_MODULES:
             raise ValueError("deployment arm modules always run Ruckig-smoothed")
+        if not self.smoothed_approach_height >= 0:
+            raise ValueError(f"smoothed_approach_height: must be >= 0, got {self.smoothed_approach_height}")
 
     @property
     def smoothed(self) -> bool:
@@ -70,7 +78,7 @@ class ArmEval:
         return self.arm == "fsm" and self.arm_controller == "dls" and self.scene == "table" and not self.smoothed
 
     def arm_factory(self, sources: list):
-        """A GraspLiftEnv arm factory for the deployment modules (None: the method's own arm or the timer).
+        """A GraspLiftEnv arm factory for the deployment modules and the smoothed FSM (None: the method's own arm or the timer).
 
         `sources` receives the pick-and-place module's ScriptedTargetSource (the evaluation sets its places).
         """
@@ -79,6 +87,8 @@ class ArmEval:
                 sources.append(ScriptedTargetSource(n))
                 return PickPlaceArm(n, geometry, sources[-1], self.pick_place)
             return make
+        if self.arm == "fsm" and self.smoothed and self.smoothed_approach_height > 0:
+            return lambda n, geometry: TrainingArm(n, replace(geometry, approach_height=self.smoothed_approach_height))
         if self.arm == "track":
             return TrackingArm
         if self.arm == "lightbulb":

@@ -162,3 +162,39 @@ def test_stall_rule_parameters_are_validated():
     for name in ("stall_distance", "stall_speed", "stall_time"):
         with pytest.raises(ValueError, match=name):
             TrainingArmConfig(**{name: -0.1})
+
+
+def test_approach_height_reaches_above_the_target_first_then_descends_and_engages():
+    """approach_height 5 cm: the target is the point 5 cm above the reach target until the palm is within
+    engage_distance of it; neither the distance rule nor the stall rule engages before (a palm that stops
+    2 cm above the reach target on its way, or hovers above it, does not); then the reach target itself,
+    and the usual engage there. approach_height 0 gives the training arm's targets unchanged."""
+    base = dict(reach_offset=(0.0, 0.0, 0.06), engage_distance=0.02, stall_distance=0.08, stall_speed=0.01,
+                stall_time=0.3, table_z=0.05, h_lift=0.2)
+    arm, plain = TrainingArm(1, TrainingArmConfig(**base, approach_height=0.05)), TrainingArm(1, TrainingArmConfig(**base))
+    obj = np.array([[0.5, 0.0, 0.08]])
+    reach = obj + [0.0, 0.0, 0.06]
+    above = reach + [0.0, 0.0, 0.05]
+    dt = 0.084
+    # The palm comes in low from the side, stops 1.5 cm above the reach target for 1 s (inside engage and
+    # stall distance of it), stops 2.5 cm beside the point above for 1 s (inside stall distance of the
+    # reach target), then arrives above and descends.
+    path = [reach + [0.10, 0.0, 0.02]] * 2 + [reach + [0.0, 0.0, 0.015]] * 12 + [above + [0.025, 0, 0]] * 12 + \
+        [above - [0.0, 0.0, 0.012 * k] for k in range(4)]
+    arm.reset(None, _input(path[0], obj, 0.0, 0.0))
+    plain.reset(None, _input(path[0], obj, 0.0, 0.0))
+    for k, palm in enumerate(path):
+        inp = _input(palm, obj, 0.0, k * dt)
+        cmd, ref = arm.act(inp), plain.act(inp)
+        if k < 26:                                        # not yet above: the target is the point above
+            np.testing.assert_allclose(cmd.palm_target[0, :3], above[0])
+            assert not cmd.engage[0]
+            if k >= 2:
+                assert ref.engage[0]                      # the training arm engages there (distance rule)
+        elif k < len(path) - 1:                           # above, then descending: the reach target, not engaged
+            np.testing.assert_allclose(cmd.palm_target[0, :3], reach[0])
+            assert not cmd.engage[0]
+    assert cmd.engage[0]                                  # within 2 cm of the reach target (1.4 cm above it)
+    np.testing.assert_allclose(arm.frozen_target[0, :3], reach[0])
+    with pytest.raises(ValueError, match="approach_height"):
+        TrainingArmConfig(approach_height=-0.01)

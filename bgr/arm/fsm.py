@@ -52,6 +52,10 @@ class ReachLiftConfig:
       and would never reach engage_distance (the target is then frozen where the palm stopped);
       stall_distance 0 turns this off.
     table_z, h_lift: the lift goal is the frozen reach pose with z = table_z + h_lift (absolute).
+    approach_height: 0 (training) reaches straight for the reach target; > 0 first reaches the point
+      this far (m) above it, then descends vertically from there once the palm is within
+      engage_distance of it (neither engage rule counts before): for a Ruckig-smoothed arm, whose palm
+      lags the command and leaves its straight path, so that only a short vertical move ends low.
     """
 
     reach_offset: tuple[float, float, float] = (0.0, 0.0, 0.06)
@@ -62,6 +66,7 @@ class ReachLiftConfig:
     stall_time: float = 0.3
     table_z: float = 0.0
     h_lift: float = 0.2
+    approach_height: float = 0.0
 
     def __post_init__(self) -> None:
         if np.shape(self.reach_offset) != (3,):
@@ -71,7 +76,7 @@ class ReachLiftConfig:
                              f"got {self.palm_quat}")
         if not self.engage_distance > 0:
             raise ValueError(f"{type(self).__name__}.engage_distance: must be > 0, got {self.engage_distance}")
-        require_non_negative(self, "stall_distance", "stall_speed", "stall_time")
+        require_non_negative(self, "stall_distance", "stall_speed", "stall_time", "approach_height")
         if not self.h_lift > 0:
             raise ValueError(f"{type(self).__name__}.h_lift: must be > 0, got {self.h_lift}")
 
@@ -106,6 +111,7 @@ class ReachEngageArm(ArmModule):
         self.prev_palm = np.full((N, 3), np.nan)       # the palm position and time of the previous act
         self.prev_time = np.full(N, np.nan)
         self.stopped_since = np.full(N, np.nan)        # when the palm stopped short of the target
+        self.approached = np.zeros(N, dtype=bool)      # the palm has been above the target (approach_height > 0)
 
     def set_reach_offset(self, env_ids, offset) -> None:
         """Per-world reach offsets (palm-offset randomisation): offset (len(env_ids), 3) or (3,)."""
@@ -124,6 +130,7 @@ class ReachEngageArm(ArmModule):
         self.frozen_target[ids] = np.nan
         self.phase[ids] = int(Phase.REACH)
         self.prev_palm[ids], self.prev_time[ids], self.stopped_since[ids] = np.nan, np.nan, np.nan
+        self.approached[ids] = False
 
     def live_reach_target(self, arm_input: ArmInput) -> np.ndarray:
         """(N, 7) object estimate + reach offset, fixed palm orientation."""
@@ -134,10 +141,32 @@ class ReachEngageArm(ArmModule):
         """Engage (and freeze the target) where the palm reached it; returns the reach pose (N, 7)."""
         live = self.live_reach_target(arm_input)
         palm, t = arm_input.palm_pose[:, :3], arm_input.time
+        if self.config.approach_height > 0:
+            return self._approach_then_engage(live, palm, t)
         dist = np.linalg.norm(palm - live[:, :3], axis=1)
         stalled = self._stalled(palm, t, dist)
         reached = ~self.engaged & (dist < self.config.engage_distance)
         blocked = ~self.engaged & ~reached & stalled
+        return self._engage(reached, blocked, live, palm, t)
+
+    def _approach_then_engage(self, live: np.ndarray, palm: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """_update_engage with approach_height > 0: the point above the target first, then the engage rules."""
+        above = live.copy()
+        above[:, 2] += self.config.approach_height
+        arrived = ~self.engaged & ~self.approached & \
+            (np.linalg.norm(palm - above[:, :3], axis=1) < self.config.engage_distance)
+        self.approached |= arrived
+        dist = np.linalg.norm(palm - live[:, :3], axis=1)
+        stalled = self._stalled(palm, t, dist) & ~arrived
+        self.stopped_since[arrived] = np.nan           # a stop above the target is no stall at it
+        reached = ~self.engaged & self.approached & (dist < self.config.engage_distance)
+        blocked = ~self.engaged & self.approached & ~reached & stalled
+        target = self._engage(reached, blocked, live, palm, t)
+        return np.where((~self.engaged & ~self.approached)[:, None], above, target)
+
+    def _engage(self, reached: np.ndarray, blocked: np.ndarray, live: np.ndarray, palm: np.ndarray,
+                t: np.ndarray) -> np.ndarray:
+        """Engage and freeze the target where reached (at the target) or blocked (where the palm stopped)."""
         self.engaged |= reached | blocked
         self.frozen_target[reached] = live[reached]
         self.frozen_target[blocked] = np.concatenate([palm[blocked], live[blocked, 3:]], axis=1)
