@@ -70,7 +70,8 @@ class ArmEval:
     @property
     def deployment(self) -> Deployment:
         c = self.choice
-        return Deployment(self.arm_controller, self.smoothed, c.obstacles, c.socket)
+        return Deployment(self.arm_controller, self.smoothed, c.obstacles, c.socket,
+                          relax_on_release=self.arm == "pick-place")
 
     @property
     def is_default(self) -> bool:

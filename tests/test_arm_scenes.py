@@ -121,3 +121,27 @@ def test_smoothed_command_trails_a_ramp_by_the_stopping_distance_and_never_passe
     assert out[0, :, 0].max() <= home[0] + 0.6 * v + 1e-9          # never past the halt
     assert out[0, -1, 0] == pytest.approx(home[0] + 0.6 * v, abs=1e-9)
     np.testing.assert_allclose(out[0, :, 1:], np.tile(home[1:], (len(t), 1)), atol=1e-12)
+
+
+def test_relax_hand_restarts_the_hand_command_at_the_measured_posture():
+    """relax_hand: the relaxed world's next hand command sequence is Eq. 4 integrated from the measured posture
+    (no servo error left: no grip force), the other world's from its own (gripping) command; shapes are checked."""
+    from bgr.control.velocity_field import integrate_command
+
+    spec = load_robot("default")
+    chain = palm_chain(spec)
+    N, nh, cfg = 2, len(spec.hand.pregrasp), LowLevelConfig()
+    ctrl = LowLevelController(chain, N, nh, spec.arm.lower, spec.arm.upper, 1.5, 2.5, 0.2, cfg)
+    home = np.tile(spec.arm_home, (N, 1))
+    gripping = np.tile(np.asarray(spec.hand.close), (N, 1))          # command 0.5 rad past the measured posture
+    measured = gripping - 0.5
+    ctrl.reset(None, np.concatenate([home, gripping], axis=1))
+    ctrl.relax_hand(np.array([True, False]), measured[:1])
+    open_ = np.tile(spec.hand.pregrasp, (N, 1))
+    q_seq, _ = ctrl.step(ArmCommand(mat_to_pose(chain.fk(home)), np.zeros(N, bool)), open_, home)
+    want0, _ = integrate_command(measured[:1], open_[:1], 2.5, 0.2, cfg.dt, cfg.nstep)
+    want1, _ = integrate_command(gripping[1:], open_[1:], 2.5, 0.2, cfg.dt, cfg.nstep)
+    np.testing.assert_allclose(q_seq[:1, :, chain.dof:], want0)
+    np.testing.assert_allclose(q_seq[1:, :, chain.dof:], want1)
+    with pytest.raises(ValueError, match=r"relax_hand\(q_hand\)"):
+        ctrl.relax_hand([0, 1], measured[:1])

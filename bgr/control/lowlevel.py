@@ -183,6 +183,20 @@ class LowLevelController:
         if self.smoother is not None:
             self.smoother.reset(ids, q[:, :self.n_arm])
 
+    def relax_hand(self, env_ids, q_hand) -> None:
+        """Restart the hand's command of worlds env_ids (None = all) at the measured positions q_hand (len, n_hand).
+
+        The command of a hand that grips lies past its measured posture by the servo error that makes the grip
+        force (up to effort / kp); restarted at the measured posture, the hand lets go of the force at once and
+        opens from there, instead of every finger squeezing on until its own lag has unwound.
+        """
+        ids = self._ids(env_ids)
+        q_hand = np.asarray(q_hand, dtype=float)
+        if q_hand.shape != (len(ids), self.n_hand):
+            raise ValueError(f"LowLevelController.relax_hand(q_hand): expected shape {(len(ids), self.n_hand)}, "
+                             f"got {q_hand.shape}")
+        self.q_cmd[ids, self.n_arm:] = q_hand
+
     def set_hand_speed(self, env_ids, v_max, d) -> None:
         """Per-world Eq. 4 parameters for worlds env_ids: scalars, (len,) or (len, n_hand)."""
         ids = self._ids(env_ids)

@@ -35,12 +35,16 @@ def obstacle_primitives(specs: tuple[BoxObstacleSpec, ...], poses: np.ndarray, t
 class Deployment:
     """arm_controller: "dls" (training) or "qp" (joint, velocity and collision constraints: the arm's
     capsules against the obstacles and the table); smooth_arm: Ruckig-smooth the arm's joint commands
-    (robot YAML arm.max_velocity / max_acceleration / max_jerk); obstacles, socket: SceneSpec additions."""
+    (robot YAML arm.max_velocity / max_acceleration / max_jerk); obstacles, socket: SceneSpec additions;
+    relax_on_release: when the arm lets go (engage 1 -> 0), the hand's command restarts at the measured hand
+    posture (LowLevelController.relax_hand), so the grip force goes at once and no finger flicks the object
+    (pick-and-place sets objects down with it)."""
 
     arm_controller: str = "dls"
     smooth_arm: bool = False
     obstacles: tuple[BoxObstacleSpec, ...] = ()
     socket: SocketSpec | None = None
+    relax_on_release: bool = False
 
     def __post_init__(self) -> None:
         if self.arm_controller not in ARM_CONTROLLERS:

@@ -472,6 +472,9 @@ class GraspLiftEnv(EnvBase):
         q_tgt = self.hand.targets(raw, command.engage)
         if not given.all():                    # ... and the engaged hand holds its current command
             q_tgt = np.where((command.engage & ~given)[:, None], self.controller.q_cmd[:, hand], q_tgt)
+        let_go = self.last["engage"] & ~command.engage
+        if self.deployment.relax_on_release and let_go.any():   # the hand lets go from where it is (Deployment)
+            self.controller.relax_hand(let_go, q[let_go, hand])
         q_seq, qd_seq = self.controller.step(command, q_tgt, q[:, spec.arm_slice])
         self.last_arm_commands = q_seq[:, :, spec.arm_slice]
         be.step(q_seq, qd_seq)
