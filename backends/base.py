@@ -21,6 +21,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from bgr.errors import UsageError
 from bgr.scene import SceneSpec
 
 
@@ -64,8 +65,8 @@ class Backend(ABC):
         self.contact_link_names: tuple[str, ...] = robot.hand.contact_links if robot else ()
         self.nq = len(self.joint_names)
         if (scene.obstacles or scene.socket is not None) and not self.supports_scene_extras:
-            raise ValueError(f"the {self.name} backend does not build scene obstacles or a socket "
-                             "(SceneSpec.obstacles / socket); use an engine that does (bgr backends)")
+            raise UsageError(f"the {self.name} backend does not build scene obstacles or a socket yet "
+                             "(SceneSpec.obstacles / socket: --scene obstacles or bulb); use --backend mujoco")
 
     # ----------------------------------------------------------------- time
     @property

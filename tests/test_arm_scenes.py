@@ -145,3 +145,17 @@ def test_relax_hand_restarts_the_hand_command_at_the_measured_posture():
     np.testing.assert_allclose(q_seq[1:, :, chain.dof:], want1)
     with pytest.raises(ValueError, match=r"relax_hand\(q_hand\)"):
         ctrl.relax_hand([0, 1], measured[:1])
+
+
+@pytest.mark.parametrize("engine", ["pybullet", "sapien"])
+def test_engines_without_scene_extras_refuse_obstacles_and_the_socket_as_a_usage_error(engine):
+    """PyBullet and SAPIEN do not build obstacles or the socket yet: a user error naming the engine and the
+    way out (`bgr: error: ...` from the command line), before any world is built."""
+    pytest.importorskip(engine)
+    from bgr.errors import UsageError
+
+    spec = load_robot("default")
+    for scene in (SceneSpec(robot=spec, objects=(BULB,), obstacles=(BoxObstacleSpec((0.03, 0.03, 0.03)),)),
+                  SceneSpec(robot=spec, objects=(BULB,), socket=SocketSpec())):
+        with pytest.raises(UsageError, match=f"the {engine} backend does not build scene obstacles.*--backend mujoco"):
+            make_backend(engine, scene, 1)
