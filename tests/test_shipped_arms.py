@@ -76,3 +76,17 @@ def test_missing_data_package_is_named(tmp_path):
     f.write_text(src)
     with pytest.raises(RobotSpecError, match=r"'no-such-robot-data' is not installed"):
         load_robot(f)
+
+
+def test_distill_rollouts_spawn_in_the_robot_workspace():
+    from bgr.learn.distill import StudentRunConfig, distill_task
+    from bgr.learn.policies import load_teacher, shipped_policy_path
+
+    path = ROBOTS / "default_side.yaml"
+    robot = load_robot(path)
+    teacher = load_teacher(shipped_policy_path("teacher", robot), robot)
+    task = distill_task(StudentRunConfig(teacher="t.pt", robot=str(path)), robot, teacher)
+    assert (task.spawn_x, task.spawn_y) == ((0.43, 0.67), (-0.15, 0.0))       # the YAML's workspace box
+    assert task.beta == teacher.beta                                          # the teacher's action space
+    spawned = distill_task(StudentRunConfig(teacher="t.pt", robot=str(path), spawn="0.5,0.6,-0.1,0.1"), robot, teacher)
+    assert (spawned.spawn_x, spawned.spawn_y) == ((0.5, 0.6), (-0.1, 0.1))    # --spawn over it

@@ -25,7 +25,7 @@ from bgr.learn.run import (RunSetup, build_envs, check_resumable, config_from, e
                            run_until_budget, tuples, write_config)
 from bgr.objects.library import object_mixture
 from bgr.robot.loader import load_robot
-from bgr.tasks.grasp_lift import STUDENT_OBS, GraspLiftConfig, Randomization, parse_spawn
+from bgr.tasks.grasp_lift import STUDENT_OBS, GraspLiftConfig, Randomization, parse_spawn, with_workspace
 
 
 @dataclass(frozen=True)
@@ -65,6 +65,16 @@ class StudentRunConfig(RunSetup):
         return cls(**fields)
 
 
+def distill_task(cfg: StudentRunConfig, robot, teacher) -> GraspLiftConfig:
+    """The DAgger rollouts' task: the teacher's action space, the robot YAML's `workspace:` box, `--spawn` over it."""
+    task = with_workspace(GraspLiftConfig(randomization=cfg.randomization), robot.workspace)
+    task = replace(teacher.task_config(task), student_obs=cfg.student_obs)
+    if cfg.spawn:
+        spawn_x, spawn_y = parse_spawn(cfg.spawn)
+        task = replace(task, spawn_x=spawn_x, spawn_y=spawn_y)
+    return task
+
+
 def build_distiller(cfg: StudentRunConfig) -> DAggerTrainer:
     """Seeded env, loaded teacher (refused if made for another robot) and DAgger trainer of a run configuration."""
     if not cfg.teacher:
@@ -74,11 +84,7 @@ def build_distiller(cfg: StudentRunConfig) -> DAggerTrainer:
         torch.set_num_threads(cfg.torch_threads)
     robot = load_robot(cfg.robot, asset_dir=cfg.asset_dir)
     teacher = load_teacher(cfg.teacher, robot)
-    task = replace(teacher.task_config(GraspLiftConfig(randomization=cfg.randomization)),   # the teacher's action space
-                   student_obs=cfg.student_obs)
-    if cfg.spawn:
-        spawn_x, spawn_y = parse_spawn(cfg.spawn)
-        task = replace(task, spawn_x=spawn_x, spawn_y=spawn_y)
+    task = distill_task(cfg, robot, teacher)
     objects = object_mixture(cfg.objects, training=True)
     envs = build_envs(cfg, lambda engine, n, seed: GraspLiftEnv(engine, robot, objects, num_envs=n, arm="training",
                                                                 seed=seed, num_threads=cfg.threads,
