@@ -56,6 +56,25 @@ def test_another_hand_is_refused(tmp_path, edit, what):
         resolve_policy("student", robot)
 
 
+def test_a_hand_with_other_link_names_is_refused(tmp_path):
+    """The same hand URDF with its little-finger tip link renamed: same joints and limits, other links."""
+    default = load_robot("default")
+    urdf = tmp_path / "renamed_hand.urdf"
+    urdf.write_text(Path(default.description[1].file).read_text().replace('"finger_r_link20"', '"little_tip"'))
+
+    def rename(d):
+        d["description"][1]["file"] = str(urdf)
+        d["hand"]["contact_links"] = {("little_tip" if k == "finger_r_link20" else k): w
+                                      for k, w in d["hand"]["contact_links"].items()}
+
+    robot = load_robot(_variant(tmp_path, "renamed-hand", rename))
+    assert robot.hand.group.joints == default.hand.group.joints
+    assert "little_tip" in robot.hand.contact_links and "finger_r_link20" not in robot.hand.contact_links
+    assert hand_fingerprint(robot) != hand_fingerprint(default)
+    with pytest.raises(CheckpointError, match="not for the hand of 'renamed-hand'"):
+        load_checkpoint(shipped_policy_path("student", default), kind="student", robot=robot)
+
+
 def test_run_checkpoints_stay_keyed_to_the_whole_robot(tmp_path):
     from bgr.learn.checkpoint import save_checkpoint
 
