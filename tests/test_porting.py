@@ -277,3 +277,34 @@ def test_check_flags_a_link_below_the_palm_face(tmp_path, capsys):
     assert any("palm at home is 60.0 mm" in w for w in report.warnings)
     assert main(["robots", "check", str(path), "--engines", "none", "--strict"]) == 1
     assert "link 'link6' reaches 9.5 cm below the palm face" in capsys.readouterr().out
+
+
+CONTINUOUS = """<?xml version="1.0"?>
+<robot name="two_link">
+  <link name="base"/>
+  <link name="seg1"><inertial><origin xyz="0 0 0.15"/><mass value="1.0"/>
+    <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.001"/></inertial></link>
+  <link name="seg2"><inertial><origin xyz="0 0 0.15"/><mass value="1.0"/>
+    <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.001"/></inertial></link>
+  <link name="tool"/>
+  <joint name="j1" type="continuous"><parent link="base"/><child link="seg1"/><origin xyz="0 0 0.1"/>
+    <axis xyz="0 0 1"/><limit effort="50" velocity="2"/></joint>
+  <joint name="j2" type="revolute"><parent link="seg1"/><child link="seg2"/><origin xyz="0 0 0.3"/>
+    <axis xyz="0 1 0"/><limit lower="-2" upper="2" effort="50" velocity="2"/></joint>
+  <joint name="tool_fixed" type="fixed"><parent link="seg2"/><child link="tool"/><origin xyz="0 0 0.3"/></joint>
+</robot>
+"""
+
+
+def test_a_continuous_arm_joint_is_bounded_by_its_limits(tmp_path):
+    (tmp_path / "arm.urdf").write_text(CONTINUOUS)
+    doc = xacro_doc(tmp_path / "arm.urdf")
+    with pytest.raises(RobotSpecError, match=r"field 'limits'.*'j1' has no <limit lower upper>.*give limits.j1"):
+        load_robot(write(tmp_path / "robot.yaml", doc))
+    doc["limits"] = {"j1": [-3.0, 3.0]}
+    spec = load_robot(write(tmp_path / "robot.yaml", doc))
+    j1 = robot_model(spec).joints["j1"]
+    assert (j1.type, j1.lower, j1.upper) == ("revolute", -3.0, 3.0)
+    _, m, _ = mujoco_at(spec, spec.home)                 # the engine loads it bounded
+    jid = m.joint("j1").id
+    assert m.jnt_limited[jid] and np.allclose(m.jnt_range[jid], [-3.0, 3.0])

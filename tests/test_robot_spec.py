@@ -151,7 +151,7 @@ def test_unknown_joint(tmp_path):
     joints[2] = "joint33"
     expect_error(write(tmp_path, edited(arm__joints=joints)), "arm.joints[2]", "'joint33' is not in the URDF")
     joints[2] = "link7_to_flange"
-    expect_error(write(tmp_path, edited(arm__joints=joints)), "arm.joints[2]", "fixed", "revolute or prismatic")
+    expect_error(write(tmp_path, edited(arm__joints=joints)), "arm.joints[2]", "fixed", "revolute, continuous or prismatic")
     expect_error(write(tmp_path, edited(limits={"joint8": [0, 1]})), "limits.joint8", "unknown joint")
 
 

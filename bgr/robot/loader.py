@@ -562,8 +562,9 @@ def _group_joints(r: _Reader, value: Any, field: str, model: UrdfModel) -> tuple
     for i, j in enumerate(joints):
         if j not in model.joints:
             raise r.error(f"{field}[{i}]", f"joint {j!r} is not in the URDF; its moving joints are {list(moving)}")
-        if model.joints[j].type not in MOVING_TYPES:
-            raise r.error(f"{field}[{i}]", f"joint {j!r} is {model.joints[j].type}; expected revolute or prismatic")
+        if model.joints[j].type not in MOVING_TYPES + ("continuous",):
+            raise r.error(f"{field}[{i}]", f"joint {j!r} is {model.joints[j].type}; expected revolute, continuous "
+                                           "or prismatic")
     return joints
 
 

@@ -497,6 +497,8 @@ def _apply_spec(robot: ET.Element, spec: "RobotSpec") -> None:
         if name not in params:
             continue
         lower, upper, effort, damping = params[name]
+        if joint.get("type") == "continuous":      # bounded to the spec's limits, as every engine then loads it
+            joint.set("type", "revolute")
         limit = joint.find("limit")
         if limit is None:
             limit = ET.SubElement(joint, "limit")
