@@ -14,6 +14,9 @@ arm:
   flange_link: tool0
   joints: [shoulder_pan_joint, shoulder_lift_joint, elbow_joint, wrist_1_joint, wrist_2_joint, wrist_3_joint]
   home: [-0.4343, -1.2093, 1.4070, -0.1977, -0.6961, -1.5709]   # bgr robots home
-  kp: [600, 600, 400, 150, 150, 100]
-  kd: [73, 87, 41, 15, 15, 6.9]             # bgr robots check: near-critical at home
+  # kp matching the default arm's palm compliance (bgr robots check): at [600, 600, 400, 150, 150, 100] the palm
+  # was half as compliant, stayed put where the default's slides toward the object, and grasped 87.5 %
+  # (200 episodes; at these kp 95.0 %, docs/results.md).
+  kp: [275, 600, 200, 60, 75, 100]
+  kd: [49.5, 86.5, 28.8, 9.5, 10.6, 6.9]    # bgr robots check: near-critical at home
   armature: 0.1

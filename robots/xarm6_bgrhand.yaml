@@ -13,8 +13,8 @@ arm:
   flange_link: link6
   joints: [joint1, joint2, joint3, joint4, joint5, joint6]
   home: [-0.3140, 0.4750, -1.4379, 1.2157, 2.0342, 0.8782]   # bgr robots home
-  kp: [600, 600, 400, 150, 150, 100]
-  kd: [52, 54, 30, 9.7, 9.7, 6.4]         # bgr robots check: near-critical at home
+  kp: [262, 1138, 251, 104, 47, 157]     # matches the default arm's palm compliance (bgr robots check)
+  kd: [34.4, 75, 23.6, 8.0, 5.4, 8.0]      # bgr robots check: near-critical at home
   armature: 0.1
 collision_exclude:
   - [link_base, link1]    # their hulls overlap at every posture (1.3 mm MuJoCo, 3.3 mm PyBullet at home)

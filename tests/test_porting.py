@@ -308,3 +308,46 @@ def test_a_continuous_arm_joint_is_bounded_by_its_limits(tmp_path):
     _, m, _ = mujoco_at(spec, spec.home)                 # the engine loads it bounded
     jid = m.joint("j1").id
     assert m.jnt_limited[jid] and np.allclose(m.jnt_range[jid], [-3.0, 3.0])
+
+
+# ----------------------------------------------------------------------------- palm compliance
+
+
+def _stiffer_default(tmp_path: Path, factor: float) -> Path:
+    doc = expanded_document("default")
+    doc["name"] = "stiff-default"
+    doc["arm"]["kp"] = [factor * k for k in doc["arm"]["kp"]]
+    doc["arm"]["kd"] = [math.sqrt(factor) * k for k in doc["arm"]["kd"]]     # same damping ratios
+    return write(tmp_path / "stiff.yaml", doc)
+
+
+def test_palm_compliance_equals_mujocos_jacobian():
+    from bgr.geometry import quat_to_mat
+    from bgr.robot.compliance import palm_compliance
+
+    spec = load_robot("default")
+    mujoco, m, d = mujoco_at(spec, spec.home)
+    body = m.body(spec.hand.palm.link).id
+    R_body = d.xmat[body].reshape(3, 3)
+    point = d.xpos[body] + R_body @ np.asarray(spec.hand.palm.pos)
+    jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+    mujoco.mj_jac(m, d, jacp, jacr, point, body)
+    cols = [m.jnt_dofadr[m.joint(j).id] for j in spec.arm.joints]
+    R = R_body @ quat_to_mat(np.asarray(spec.hand.palm.quat))           # palm frame in the world (mount: identity)
+    J = np.vstack([R.T @ jacp[:, cols], R.T @ jacr[:, cols]])
+    expected = J @ np.diag(1.0 / np.asarray(spec.arm.kp)) @ J.T
+    assert np.allclose(palm_compliance(spec), expected, atol=1e-9)
+
+
+def test_matched_kp_recovers_scaled_gains_and_check_flags_a_stiff_arm(tmp_path, capsys):
+    from bgr.robot.compliance import matched_kp
+
+    default = load_robot("default")
+    stiff = load_robot(_stiffer_default(tmp_path, 3.0))
+    # Compliance is linear in 1/kp: the stiff arm matches the default at the default's kp, and back.
+    assert np.allclose(matched_kp(stiff, default), default.arm.kp, rtol=1e-6)
+    assert np.allclose(matched_kp(default, stiff), 3.0 * np.asarray(default.arm.kp), rtol=1e-6)
+    warned = [w for w in check_robot(stiff, engines=[]).warnings if "palm is stiffer" in w]
+    assert len(warned) == 1 and "ratio 0.33, 0.33, 0.33" in warned[0] and "[600, 600, 400, 400, 150, 150, 100]" in warned[0]
+    assert not [w for w in check_robot(load_robot(_stiffer_default(tmp_path, 1.5)), engines=[]).warnings
+                if "palm is" in w]                                       # within a factor 2: no warning

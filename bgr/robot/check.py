@@ -1,5 +1,6 @@
-"""`bgr robots check`'s porting report: palm pose at home, gain damping ratios, self-contacts per engine,
-arm-link clearance below the palm face; each problem also a warning line.
+"""`bgr robots check`'s porting report: palm pose at home, gain damping ratios, palm compliance against the
+default arm's, self-contacts per engine, arm-link clearance below the palm face; each problem also a
+warning line.
 
 Self-contacts come from each installed engine through `bgr.backends` (one world, robot at home, the
 engine's own collision filters); everything else is engine-free.
@@ -14,14 +15,19 @@ import numpy as np
 from bgr.backends import available_backends, make_backend
 from bgr.backends.base import SelfContact
 from bgr.robot.clearance import FOLLOW, clearances
+from bgr.robot.compliance import matched_kp, palm_compliance
 from bgr.robot.dynamics import critical_kd, damping_ratios, mass_matrix
-from bgr.robot.home import palm_pose_at, pose_errors, task_palm_pose
+from bgr.robot.home import REFERENCE_ROBOT, palm_pose_at, pose_errors, task_palm_pose
+from bgr.robot.loader import load_robot
 from bgr.robot.spec import RobotSpec
 from bgr.robot.urdf import matrix_to_rpy
 from bgr.objects.spec import ObjectSpec
 from bgr.scene import SceneSpec
 
 ZETA_RANGE = (0.8, 1.25)        # damping ratios outside this are flagged (near-critical: 1)
+# Palm compliance along a palm axis below half or above twice the default arm's is flagged: the UR5 at
+# the default's gains (0.41, 0.57, 0.70 of it) grasped 87.5 % against the default's 97.0 %, at matched kp 94 %.
+COMPLIANCE_RANGE = (0.5, 2.0)
 PALM_TOLERANCE = (0.005, np.radians(2.0))   # m, rad: home palm pose off the task's by more is flagged
 PROBE = ObjectSpec("probe", "sphere", (0.01,))
 PROBE_POSE = np.array([[1.5, 1.5, 0.01, 1.0, 0.0, 0.0, 0.0]])     # far from any robot near the base
@@ -80,6 +86,22 @@ def _gains(report: CheckReport, spec: RobotSpec) -> None:
                 report.warn(f"joint {name!r}: damping ratio {zeta[i]:.2f} at home; near-critical kd is {kd1[i]:.4g}")
 
 
+def _compliance(report: CheckReport, spec: RobotSpec) -> None:
+    ref = load_robot(REFERENCE_ROBOT)
+    own, theirs = (np.diag(palm_compliance(r))[:3] for r in (spec, ref))
+    ratio = own / theirs
+    report.lines += [
+        f"palm compliance at home (palm frame x, y, z; J kp^-1 J^T; the shipped hand policies were trained on "
+        f"the {ref.name} arm's):",
+        "  this arm " + ", ".join(f"{1000 * v:.2f}" for v in own) + " mm/N; " + ref.name + " "
+        + ", ".join(f"{1000 * v:.2f}" for v in theirs) + " mm/N; ratio " + ", ".join(f"{v:.2f}" for v in ratio)]
+    if np.any(ratio < COMPLIANCE_RANGE[0]) or np.any(ratio > COMPLIANCE_RANGE[1]):
+        kp = ", ".join(f"{v:.0f}" for v in matched_kp(spec, ref))
+        report.warn(f"the palm is {'stiffer' if ratio.min() < COMPLIANCE_RANGE[0] else 'softer'} than on the "
+                    f"{ref.name} arm (ratio " + ", ".join(f"{v:.2f}" for v in ratio) + f"); kp matching its "
+                    f"compliance: [{kp}] (then copy the near-critical kd that check prints)")
+
+
 def _contacts(report: CheckReport, spec: RobotSpec, engines: list[str]) -> None:
     report.lines.append(f"self-contacts at home ({', '.join(engines) or 'no engine'}):")
     for engine in engines:
@@ -116,6 +138,7 @@ def check_robot(spec: RobotSpec, engines: list[str] | None = None) -> CheckRepor
     report = CheckReport()
     _palm(report, spec)
     _gains(report, spec)
+    _compliance(report, spec)
     _contacts(report, spec, available_backends() if engines is None else engines)
     _clearance(report, spec)
     return report
