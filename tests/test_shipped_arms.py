@@ -18,7 +18,8 @@ from bgr.robot.spec import RobotSpecError
 
 ROBOTS = Path(__file__).resolve().parents[1] / "robots"
 SHIPPED = {"panda_bgrhand": "pybullet_data", "iiwa_bgrhand": "pybullet_data", "xarm6_bgrhand": "pybullet_data",
-           "ur5_bgrhand": "example-robot-data", "ur10_bgrhand": "example-robot-data", "default_side": None, "default_tilted": None, "default_hanging": None}
+           "ur5_bgrhand": "example-robot-data", "ur10_bgrhand": "example-robot-data", "default_side": None,
+           "default_tilted": None, "default_hanging": None}
 
 
 def _installed(package: str | None) -> bool:
