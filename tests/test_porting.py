@@ -348,6 +348,7 @@ def test_matched_kp_recovers_scaled_gains_and_check_flags_a_stiff_arm(tmp_path, 
     assert np.allclose(matched_kp(stiff, default), default.arm.kp, rtol=1e-6)
     assert np.allclose(matched_kp(default, stiff), 3.0 * np.asarray(default.arm.kp), rtol=1e-6)
     warned = [w for w in check_robot(stiff, engines=[]).warnings if "palm is stiffer" in w]
-    assert len(warned) == 1 and "ratio 0.33, 0.33, 0.33" in warned[0] and "[600, 600, 400, 400, 150, 150, 100]" in warned[0]
+    assert len(warned) == 1 and "ratio 0.33, 0.33, 0.33" in warned[0]
+    assert "[600, 600, 400, 400, 150, 150, 100]" in warned[0]
     assert not [w for w in check_robot(load_robot(_stiffer_default(tmp_path, 1.5)), engines=[]).warnings
                 if "palm is" in w]                                       # within a factor 2: no warning
