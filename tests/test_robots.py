@@ -367,6 +367,16 @@ def test_rizon4_hx5_loads(rizon):
     assert 0.25 <= (T[:3, :3] @ rizon.hand.palm.pos + T[:3, 3])[2] <= 0.35
 
 
+def test_the_vendor_hand_has_no_shipped_student_and_runs_scripted(rizon):
+    from bgr.learn.checkpoint import hand_fingerprint
+    from bgr.learn.policies import resolve_policy
+
+    assert hand_fingerprint(rizon) != hand_fingerprint(load_robot("default"))    # another hand model
+    with pytest.raises(FileNotFoundError, match="no shipped student policy for the hand of robot 'rizon4-hx5'"):
+        resolve_policy("student", rizon)
+    assert rizon.hand.close is not None and len(rizon.hand.close) == 20         # what --policy scripted needs
+
+
 def test_rizon4_hx5_hand_on_flange(rizon):
     path = composed_urdf(rizon)
     root = ET.parse(path).getroot()
