@@ -277,3 +277,78 @@ def test_check_flags_a_link_below_the_palm_face(tmp_path, capsys):
     assert any("palm at home is 60.0 mm" in w for w in report.warnings)
     assert main(["robots", "check", str(path), "--engines", "none", "--strict"]) == 1
     assert "link 'link6' reaches 9.5 cm below the palm face" in capsys.readouterr().out
+
+
+CONTINUOUS = """<?xml version="1.0"?>
+<robot name="two_link">
+  <link name="base"/>
+  <link name="seg1"><inertial><origin xyz="0 0 0.15"/><mass value="1.0"/>
+    <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.001"/></inertial></link>
+  <link name="seg2"><inertial><origin xyz="0 0 0.15"/><mass value="1.0"/>
+    <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.001"/></inertial></link>
+  <link name="tool"/>
+  <joint name="j1" type="continuous"><parent link="base"/><child link="seg1"/><origin xyz="0 0 0.1"/>
+    <axis xyz="0 0 1"/><limit effort="50" velocity="2"/></joint>
+  <joint name="j2" type="revolute"><parent link="seg1"/><child link="seg2"/><origin xyz="0 0 0.3"/>
+    <axis xyz="0 1 0"/><limit lower="-2" upper="2" effort="50" velocity="2"/></joint>
+  <joint name="tool_fixed" type="fixed"><parent link="seg2"/><child link="tool"/><origin xyz="0 0 0.3"/></joint>
+</robot>
+"""
+
+
+def test_a_continuous_arm_joint_is_bounded_by_its_limits(tmp_path):
+    (tmp_path / "arm.urdf").write_text(CONTINUOUS)
+    doc = xacro_doc(tmp_path / "arm.urdf")
+    with pytest.raises(RobotSpecError, match=r"field 'limits'.*'j1' has no <limit lower upper>.*give limits.j1"):
+        load_robot(write(tmp_path / "robot.yaml", doc))
+    doc["limits"] = {"j1": [-3.0, 3.0]}
+    spec = load_robot(write(tmp_path / "robot.yaml", doc))
+    j1 = robot_model(spec).joints["j1"]
+    assert (j1.type, j1.lower, j1.upper) == ("revolute", -3.0, 3.0)
+    _, m, _ = mujoco_at(spec, spec.home)                 # the engine loads it bounded
+    jid = m.joint("j1").id
+    assert m.jnt_limited[jid] and np.allclose(m.jnt_range[jid], [-3.0, 3.0])
+
+
+# ----------------------------------------------------------------------------- palm compliance
+
+
+def _stiffer_default(tmp_path: Path, factor: float) -> Path:
+    doc = expanded_document("default")
+    doc["name"] = "stiff-default"
+    doc["arm"]["kp"] = [factor * k for k in doc["arm"]["kp"]]
+    doc["arm"]["kd"] = [math.sqrt(factor) * k for k in doc["arm"]["kd"]]     # same damping ratios
+    return write(tmp_path / "stiff.yaml", doc)
+
+
+def test_palm_compliance_equals_mujocos_jacobian():
+    from bgr.geometry import quat_to_mat
+    from bgr.robot.compliance import palm_compliance
+
+    spec = load_robot("default")
+    mujoco, m, d = mujoco_at(spec, spec.home)
+    body = m.body(spec.hand.palm.link).id
+    R_body = d.xmat[body].reshape(3, 3)
+    point = d.xpos[body] + R_body @ np.asarray(spec.hand.palm.pos)
+    jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+    mujoco.mj_jac(m, d, jacp, jacr, point, body)
+    cols = [m.jnt_dofadr[m.joint(j).id] for j in spec.arm.joints]
+    R = R_body @ quat_to_mat(np.asarray(spec.hand.palm.quat))           # palm frame in the world (mount: identity)
+    J = np.vstack([R.T @ jacp[:, cols], R.T @ jacr[:, cols]])
+    expected = J @ np.diag(1.0 / np.asarray(spec.arm.kp)) @ J.T
+    assert np.allclose(palm_compliance(spec), expected, atol=1e-9)
+
+
+def test_matched_kp_recovers_scaled_gains_and_check_flags_a_stiff_arm(tmp_path, capsys):
+    from bgr.robot.compliance import matched_kp
+
+    default = load_robot("default")
+    stiff = load_robot(_stiffer_default(tmp_path, 3.0))
+    # Compliance is linear in 1/kp: the stiff arm matches the default at the default's kp, and back.
+    assert np.allclose(matched_kp(stiff, default), default.arm.kp, rtol=1e-6)
+    assert np.allclose(matched_kp(default, stiff), 3.0 * np.asarray(default.arm.kp), rtol=1e-6)
+    warned = [w for w in check_robot(stiff, engines=[]).warnings if "palm is stiffer" in w]
+    assert len(warned) == 1 and "ratio 0.33, 0.33, 0.33" in warned[0]
+    assert "[600, 600, 400, 400, 150, 150, 100]" in warned[0]
+    assert not [w for w in check_robot(load_robot(_stiffer_default(tmp_path, 1.5)), engines=[]).warnings
+                if "palm is" in w]                                       # within a factor 2: no warning
