@@ -131,6 +131,40 @@ def action_mse(net: StudentNet, obs: torch.Tensor, target: torch.Tensor, chunk: 
     return (total / len(obs)).float()
 
 
+@torch.no_grad()
+def mixed_action(td: TensorDictBase, teacher: TeacherPolicy, student: StudentNet, beta: float,
+                 generator: torch.Generator) -> TensorDictBase:
+    """Label the state with the teacher's action; execute it with probability beta, else the student's."""
+    label = teacher.act(td)
+    action = student(td["student_observation"])
+    use_teacher = torch.rand(label.shape[0], generator=generator) < beta
+    td["teacher_action"] = label
+    td["student_action"] = action
+    td["teacher_acted"] = use_teacher[:, None]
+    td["action"] = torch.where(use_teacher[:, None], label, action)
+    return td
+
+
+class MixingPolicy(torch.nn.Module):
+    """DAgger's acting policy as one module for a remote collector: its state (student weights and the
+    iteration's beta) travels with every batch; the frozen teacher and its per-world memory stay on the
+    worker (`memory_state`), the mixing draws come from `generator`."""
+
+    def __init__(self, student: StudentNet, teacher: TeacherPolicy, generator: torch.Generator):
+        super().__init__()
+        self.student, self.teacher, self.generator = student, teacher, generator
+        self.register_buffer("beta", torch.ones((), dtype=torch.float64))   # float64: the python float exactly
+
+    def forward(self, td: TensorDictBase) -> TensorDictBase:
+        return mixed_action(td, self.teacher, self.student, float(self.beta), self.generator)
+
+    def memory_state(self) -> dict:
+        return self.teacher.state_dict()
+
+    def load_memory_state(self, state: dict) -> None:
+        self.teacher.load_state_dict(state)
+
+
 @dataclass
 class EngineShare:
     """One engine's worlds in a DAgger run: its env, collector, teacher memory and held-out worlds."""
@@ -161,7 +195,7 @@ class DAggerTrainer:
     """
 
     def __init__(self, env: GraspLiftEnv | Sequence[GraspLiftEnv], teacher: TeacherPolicy,
-                 config: DAggerConfig = DAggerConfig(), seed: int = 0):
+                 config: DAggerConfig = DAggerConfig(), seed: int = 0, collector=None):
         envs = [env] if isinstance(env, EnvBase) else list(env)
         if not envs:
             raise ValueError("DAggerTrainer: expected at least one env")
@@ -178,15 +212,23 @@ class DAggerTrainer:
         self.generator = torch.Generator().manual_seed(int(seed))     # mixing draws and minibatches
         self.train_data = SampleBuffer(config.buffer_size, obs_dim, act_dim)
         self.holdout_data = SampleBuffer(config.holdout_size, obs_dim, act_dim)
+        if collector is not None and len(envs) > 1:
+            raise ValueError("DAggerTrainer: a mixed-engine stage collects in this process only (no collector)")
+        self.mixing = MixingPolicy(self.student, teacher, self.generator)
+        self.collector = collector
         self.shares = [self._share(e, teacher if i == 0 else copy.deepcopy(teacher)) for i, e in enumerate(envs)]
         self.env, self.rollout = self.shares[0].rollout.env, self.shares[0].rollout
         self.iterations = 0
         self.frames = 0
 
     def _share(self, env: GraspLiftEnv, teacher: TeacherPolicy) -> EngineShare:
-        rollout = Rollout(TransformedEnv(env, InitTracker()), lambda td: self._act(td, teacher),
-                          self.config.steps_per_env, exploration=ExplorationType.DETERMINISTIC)
-        return EngineShare(env, rollout, teacher, holdout_worlds(env.num_envs, self.config.holdout_fraction))
+        if self.collector is None:
+            rollout = Rollout(TransformedEnv(env, InitTracker()), lambda td: self._act(td, teacher),
+                              self.config.steps_per_env, exploration=ExplorationType.DETERMINISTIC)
+        else:
+            rollout = self.collector(TransformedEnv(env, InitTracker()), self.mixing, self.config.steps_per_env,
+                                     ExplorationType.DETERMINISTIC)
+        return EngineShare(env, rollout, teacher, holdout_worlds(rollout.num_envs, self.config.holdout_fraction))
 
     @property
     def envs(self) -> list[GraspLiftEnv]:
@@ -198,17 +240,8 @@ class DAggerTrainer:
         """Teacher-execution probability of the coming iteration."""
         return mixing_beta(self.iterations, self.config.beta_iterations)
 
-    @torch.no_grad()
     def _act(self, td: TensorDictBase, teacher: TeacherPolicy) -> TensorDictBase:
-        """Label the state with the teacher's action; execute it with probability beta, else the student's."""
-        label = teacher.act(td)
-        student = self.student(td["student_observation"])
-        use_teacher = torch.rand(label.shape[0], generator=self.generator) < self.beta
-        td["teacher_action"] = label
-        td["student_action"] = student
-        td["teacher_acted"] = use_teacher[:, None]
-        td["action"] = torch.where(use_teacher[:, None], label, student)
-        return td
+        return mixed_action(td, teacher, self.student, self.beta, self.generator)
 
     def update(self) -> dict[str, float]:
         """`updates` Adam steps on minibatches of the aggregated dataset; mean loss and gradient norm."""
@@ -229,6 +262,7 @@ class DAggerTrainer:
     def iteration(self) -> dict[str, float]:
         """Collect T steps per world with the mixed policy, aggregate, update; the iteration's metrics."""
         beta = self.beta
+        self.mixing.beta.fill_(beta)            # (what a remote collector's workers act with)
         t0 = time.perf_counter()
         batches = []
         for share in self.shares:
@@ -295,5 +329,7 @@ class DAggerTrainer:
             share.load_state_dict(part)
 
     def close(self) -> None:
+        for share in self.shares:
+            share.rollout.close()
         for env in self.envs:
             env.close()

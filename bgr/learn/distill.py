@@ -21,8 +21,8 @@ from bgr.learn.checkpoint import CheckpointError, file_sha256
 from bgr.learn.dagger import DAggerConfig, DAggerTrainer
 from bgr.learn.policies import load_student, load_teacher, shipped_policy_path
 from bgr.control.synergy import synergy_state
-from bgr.learn.run import (RunSetup, build_envs, check_resumable, config_from, extend_budget, parse_budget,
-                           run_until_budget, tuples, write_config)
+from bgr.learn.run import (RunSetup, check_resumable, config_from, extend_budget, parse_budget,
+                           learner_envs, ray_collector, run_until_budget, tuples, write_config)
 from bgr.objects.library import object_mixture
 from bgr.robot.loader import load_robot
 from bgr.tasks.grasp_lift import STUDENT_OBS, GraspLiftConfig, Randomization, parse_spawn
@@ -65,8 +65,9 @@ class StudentRunConfig(RunSetup):
         return cls(**fields)
 
 
-def build_distiller(cfg: StudentRunConfig) -> DAggerTrainer:
-    """Seeded env, loaded teacher (refused if made for another robot) and DAgger trainer of a run configuration."""
+def build_distiller(cfg: StudentRunConfig, ray_address: str = "local") -> DAggerTrainer:
+    """Seeded env, loaded teacher (refused if made for another robot) and DAgger trainer of a run configuration
+    (`ray_address`: the cluster of a `--collector ray` run)."""
     if not cfg.teacher:
         raise UsageError("--teacher: the teacher policy file (RUN/policy.pt of `bgr train`) is required")
     torch.manual_seed(cfg.seed)
@@ -80,11 +81,15 @@ def build_distiller(cfg: StudentRunConfig) -> DAggerTrainer:
         spawn_x, spawn_y = parse_spawn(cfg.spawn)
         task = replace(task, spawn_x=spawn_x, spawn_y=spawn_y)
     objects = object_mixture(cfg.objects, training=True)
-    envs = build_envs(cfg, lambda engine, n, seed: GraspLiftEnv(engine, robot, objects, num_envs=n, arm="training",
-                                                                seed=seed, num_threads=cfg.threads,
-                                                                synergy=teacher.synergy, config=task))
+    def make(engine, n, seed, threads):
+        return GraspLiftEnv(engine, robot, objects, num_envs=n, arm="training", seed=seed, num_threads=threads,
+                            synergy=teacher.synergy, config=task)
+
+    envs = learner_envs(cfg, make)
+    collector = ray_collector(cfg, make, ray_address) if cfg.collector == "ray" else None
     try:
-        return DAggerTrainer(envs[0] if len(envs) == 1 else envs, teacher, cfg.dagger, seed=cfg.seed)
+        return DAggerTrainer(envs[0] if len(envs) == 1 else envs, teacher, cfg.dagger, seed=cfg.seed,
+                             collector=collector)
     except BaseException:
         for env in envs:
             env.close()
@@ -129,7 +134,7 @@ def student_policy_payload(trainer: DAggerTrainer, cfg: StudentRunConfig) -> dic
 
 
 def distill_student(cfg: StudentRunConfig | None, out: Path | None = None, resume: Path | None = None,
-                    budget: str | None = None, log_every: int = 1) -> Path:
+                    budget: str | None = None, log_every: int = 1, ray_address: str = "local") -> Path:
     """Run (or resume) DAgger until the budget is spent; returns the run folder.
 
     Resuming rebuilds the run from RUN/config.json; `budget` then replaces the stored budget (to extend a run).
@@ -159,7 +164,7 @@ def distill_student(cfg: StudentRunConfig | None, out: Path | None = None, resum
         if (folder / "checkpoint.pt").exists():
             raise OutputConflict(f"--out {folder} already holds a run; pass --resume {folder} to continue it")
     parse_budget(cfg.budget)
-    trainer = build_distiller(cfg)          # fails here, before any folder is written, on a wrong teacher
+    trainer = build_distiller(cfg, ray_address)     # fails here, before any folder is written, on a wrong teacher
     if resume is None and cfg.init:
         warm_start(trainer, cfg.init)       # (a resumed run takes its weights from its checkpoint)
     if resume is None:

@@ -16,7 +16,8 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 import torch
 from tensordict import TensorDictBase
-from torchrl.envs import Compose, EnvBase, InitTracker, TransformedEnv
+from tensordict.nn import TensorDictSequential
+from torchrl.envs import Compose, EnvBase, ExplorationType, InitTracker, TransformedEnv
 from torchrl.modules import set_recurrent_mode
 from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value.functional import generalized_advantage_estimate
@@ -63,9 +64,14 @@ def teacher_env(env: GraspLiftEnv, grus) -> TransformedEnv:
 
 
 class PPOTrainer:
-    """The teacher's actor, critic, optimiser and collector; `iteration()` runs one collect + update."""
+    """The teacher's actor, critic, optimiser and collector; `iteration()` runs one collect + update.
 
-    def __init__(self, env: GraspLiftEnv | Sequence[GraspLiftEnv], config: PPOConfig = PPOConfig()):
+    collector: None for the in-process `Rollout`, else a factory (env, policy module, steps, exploration)
+    -> a collector of the same interface (bgr.learn.remote.RayRollout); one engine only.
+    """
+
+    def __init__(self, env: GraspLiftEnv | Sequence[GraspLiftEnv], config: PPOConfig = PPOConfig(),
+                 collector=None):
         envs = [env] if isinstance(env, EnvBase) else list(env)
         if not envs:
             raise ValueError("PPOTrainer: expected at least one env")
@@ -80,7 +86,13 @@ class PPOTrainer:
         self.actor, self.critic, grus = make_teacher(obs_dim, critic_dim, act_dim, env.observation_scale("observation"),
                                                      env.observation_scale("critic_observation"), config.network,
                                                      init_loc)
-        self.rollouts = [Rollout(teacher_env(e, grus), self._act, config.steps_per_env) for e in envs]
+        if collector is None:
+            self.rollouts = [Rollout(teacher_env(e, grus), self._act, config.steps_per_env) for e in envs]
+        elif len(envs) > 1:
+            raise ValueError("PPOTrainer: a mixed-engine run collects in this process only (no collector)")
+        else:       # the same two modules as _act, in one module whose weights travel
+            self.rollouts = [collector(teacher_env(env, grus), TensorDictSequential(self.actor, self.critic),
+                                       config.steps_per_env, ExplorationType.RANDOM)]
         self.env, self.rollout = self.rollouts[0].env, self.rollouts[0]
         self._mixed_envs = envs[1:]
         self.loss = ClipPPOLoss(self.actor, self.critic, clip_epsilon=config.clip_epsilon,
@@ -162,6 +174,8 @@ class PPOTrainer:
         return [self.base_env, *self._mixed_envs]
 
     def close(self) -> None:
+        for rollout in self.rollouts:
+            rollout.close()
         for env in self.envs:
             env.close()
 

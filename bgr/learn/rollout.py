@@ -153,6 +153,14 @@ class Rollout:
         self.carrier = td
         return torch.stack(frames, dim=1)
 
+    @property
+    def num_envs(self) -> int:
+        """Worlds per batch."""
+        return int(self.env.batch_size[0])
+
+    def close(self) -> None:
+        """Nothing to release: the env belongs to the caller (a remote collector's workers do not)."""
+
     def state_dict(self) -> dict:
         return {"carrier": None if self.carrier is None else self.carrier.to_dict(), "stats": self.stats.state_dict()}
 

@@ -25,6 +25,9 @@ from bgr.io import atomic_write_json, atomic_write_text, remove_temporaries
 from bgr.learn.checkpoint import load_checkpoint, save_checkpoint
 
 
+COLLECTORS = ("local", "ray")
+
+
 @dataclass(frozen=True)
 class RunSetup:
     """What every training run names: engine, robot, objects, batch, seed, threads, budget, checkpoint period."""
@@ -42,9 +45,22 @@ class RunSetup:
     # Mixed-engine run (`--mix-backends`): engines whose worlds join `backend`'s in every iteration, the
     # `num_envs` worlds split evenly among them all; () for one engine (as every run before the field existed).
     mix_backends: tuple[str, ...] = ()
+    # Collection (`--collector`): "local" steps every world in this process; "ray" on `workers` Ray workers,
+    # `num_envs` split evenly among them (bgr.learn.remote). Runs from before the fields existed were local.
+    collector: str = "local"
+    workers: int = 1
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "mix_backends", tuple(self.mix_backends))    # config.json holds a list
+        if self.collector not in COLLECTORS:
+            raise UsageError(f"--collector: expected one of {', '.join(COLLECTORS)}, got {self.collector!r}")
+        if int(self.workers) < 1 or (self.collector == "local" and self.workers != 1):
+            raise UsageError(f"--workers {self.workers}: expected a positive number of Ray workers, with "
+                             "--collector ray (a local run has one)")
+        if self.collector == "ray" and self.mix_backends:
+            raise UsageError("--collector ray: a mixed-engine run (--mix-backends) collects in this process only")
+        if self.collector == "ray" and self.num_envs % self.workers:
+            raise UsageError(f"--num-envs {self.num_envs}: must split evenly over --workers {self.workers}")
         engines = self.engines
         if len(set(engines)) != len(engines):
             raise UsageError(f"--mix-backends: {', '.join(self.mix_backends)} repeats an engine of the run "
@@ -68,6 +84,29 @@ class RunSetup:
         if not self.mix_backends:
             return self.backend
         return "mixed " + " + ".join(f"{e} ({n} worlds)" for e, n in zip(self.engines, self.worlds_per_engine()))
+
+
+def ray_collector(cfg: RunSetup, make, address: str = "local"):
+    """The collector factory of a `--collector ray` run (PPOTrainer's and DAggerTrainer's `collector`):
+    `workers` RayRollout workers of num_envs / workers worlds each, made by make(engine, worlds, seed)
+    on the workers, with `threads` physics threads each (0: one)."""
+    from bgr.learn.remote import RayRollout
+
+    worlds = cfg.num_envs // cfg.workers
+    engine, threads = cfg.backend, max(1, cfg.threads)
+    return lambda env, policy, steps, exploration: RayRollout(
+        env, policy, steps, exploration, make_env=lambda k, seed: make(engine, worlds, seed, threads),
+        workers=cfg.workers, worlds=worlds, seed=cfg.seed, address=address, threads=threads)
+
+
+def learner_envs(cfg: RunSetup, make) -> list:
+    """The envs a trainer is built on: every engine's worlds (`build_envs`), or with `--collector ray` one
+    worker's worlds, never stepped (the learner's specs; the workers step their own)."""
+    if cfg.collector == "local":
+        return build_envs(cfg, lambda engine, n, seed: make(engine, n, seed, cfg.threads))
+    env = make(cfg.backend, cfg.num_envs // cfg.workers, cfg.seed, 1)
+    env.set_seed(cfg.seed)
+    return [env]
 
 
 def build_envs(cfg: RunSetup, make) -> list:

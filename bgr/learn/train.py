@@ -17,8 +17,8 @@ from bgr.learn.checkpoint import file_sha256, load_checkpoint
 from bgr.control.synergy import synergy_from_state, synergy_state
 from bgr.learn.policies import shipped_policy_path
 from bgr.learn.ppo import PPOConfig, PPOTrainer
-from bgr.learn.run import (RunSetup, build_envs, check_resumable, config_from, extend_budget, parse_budget,
-                           read_config, run_until_budget, tuples, write_config)
+from bgr.learn.run import (RunSetup, check_resumable, config_from, extend_budget, parse_budget,
+                           learner_envs, ray_collector, read_config, run_until_budget, tuples, write_config)
 from bgr.objects.library import object_mixture
 from bgr.robot.loader import load_robot
 from bgr.tasks.grasp_lift import GraspLiftConfig, Randomization
@@ -46,16 +46,21 @@ class TeacherRunConfig(RunSetup):
         return cls(**{**fields, "ppo": PPOConfig(**ppo), "task": GraspLiftConfig(**task)})
 
 
-def build_trainer(cfg: TeacherRunConfig) -> PPOTrainer:
-    """Seeded env and trainer of a run configuration."""
+def build_trainer(cfg: TeacherRunConfig, ray_address: str = "local") -> PPOTrainer:
+    """Seeded env and trainer of a run configuration (`ray_address`: the cluster of a `--collector ray` run)."""
     torch.manual_seed(cfg.seed)
     if cfg.torch_threads:
         torch.set_num_threads(cfg.torch_threads)
     robot = load_robot(cfg.robot, asset_dir=cfg.asset_dir)
     objects = object_mixture(cfg.objects, training=True)
-    envs = build_envs(cfg, lambda engine, n, seed: GraspLiftEnv(engine, robot, objects, num_envs=n, config=cfg.task,
-                                                                arm="training", seed=seed, num_threads=cfg.threads))
-    return PPOTrainer(envs[0] if len(envs) == 1 else envs, cfg.ppo)
+
+    def make(engine, n, seed, threads):
+        return GraspLiftEnv(engine, robot, objects, num_envs=n, config=cfg.task, arm="training", seed=seed,
+                            num_threads=threads)
+
+    envs = learner_envs(cfg, make)
+    collector = ray_collector(cfg, make, ray_address) if cfg.collector == "ray" else None
+    return PPOTrainer(envs[0] if len(envs) == 1 else envs, cfg.ppo, collector=collector)
 
 
 def warm_start(trainer: PPOTrainer, cfg: TeacherRunConfig) -> None:
@@ -100,10 +105,11 @@ def teacher_policy_payload(trainer: PPOTrainer, cfg: TeacherRunConfig) -> dict:
 
 
 def train_teacher(cfg: TeacherRunConfig | None, out: Path | None = None, resume: Path | None = None,
-                  budget: str | None = None, log_every: int = 1) -> Path:
+                  budget: str | None = None, log_every: int = 1, ray_address: str = "local") -> Path:
     """Run (or resume) PPO until the budget is spent; returns the run folder.
 
     Resuming rebuilds the run from RUN/config.json; `budget` then replaces the stored budget (to extend a run).
+    ray_address: the Ray cluster of a `--collector ray` run (not stored: a resume may run on another).
     """
     if resume is not None:
         folder = Path(resume)
@@ -128,7 +134,7 @@ def train_teacher(cfg: TeacherRunConfig | None, out: Path | None = None, resume:
             source = init if init.is_file() else init / "checkpoint.pt"
             load_checkpoint(source, kind="teacher" if init.is_file() else "teacher-run")   # refused before any world
             cfg = dataclasses.replace(cfg, init=str(init), init_sha256=file_sha256(source))
-    trainer = build_trainer(cfg)
+    trainer = build_trainer(cfg, ray_address)
     if resume is None:
         try:
             if cfg.init:
