@@ -1,4 +1,5 @@
-"""`bgr bench`: backend physics throughput against the engine's raw loop, and env policy steps/s.
+"""`bgr bench`: backend physics throughput against the engine's raw loop, and env policy steps/s;
+`--scaling`: physics steps/s against the number of worlds, and the Ray collector's frames/s.
 
 The env's physics share is measured two ways: directly (time inside backend.step over the loop's
 time) and as the env's physics steps/s over the backend's held-posture rate of the same round.
@@ -9,6 +10,7 @@ meaningful where absolute numbers are not.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import platform
 import time
@@ -178,3 +180,91 @@ def format_bench(r: dict) -> str:
           f"   (physics {e['physics_share']:.0%} of the time; "
           f"{e['physics_share_vs_backend']:.0%} of the backend's 2-thread rate)" for e in r["env"]),
     ])
+
+
+SCALING_WORLDS = (1, 4, 16, 64, 256, 1024)
+
+
+def measure_scaling(backend_name: str, scene: SceneSpec, worlds: tuple[int, ...], threads: int, seconds: float,
+                    rounds: int) -> list[dict]:
+    """Physics steps/s of the backend at each world count (held posture, `threads` threads), in interleaved
+    rounds; medians. Any engine that `make_backend` knows by name can be measured."""
+    backends, samples = {}, {n: [] for n in worlds}
+    try:
+        for n in worlds:
+            backends[n] = _HeldBackend(backend_name, scene, n, threads)
+        for _ in range(rounds):
+            for n, held in backends.items():
+                samples[n].append(held.rate(seconds))
+    finally:
+        for held in backends.values():
+            held.backend.close()
+    return [{"num_envs": n, "physics_steps_per_s": float(np.median(samples[n])),
+             "per_world_steps_per_s": float(np.median(samples[n])) / n, "rounds": samples[n]} for n in worlds]
+
+
+def measure_collectors(backend_name: str, robot: str, num_envs: int, workers: tuple[int, ...], steps: int,
+                       rounds: int, address: str = "local", asset_dir=None) -> list[dict]:
+    """Frames/s of the teacher's collector (policy inference included, as in `bgr train`): in this process
+    on two physics threads, and on Ray with each number of `workers` (one physics thread each, the
+    worlds split among them); one batch of `steps` steps per collector and round, interleaved; medians."""
+    import ray
+
+    from bgr.learn.ppo import PPOConfig
+    from bgr.learn.train import TeacherRunConfig, build_trainer
+
+    base = TeacherRunConfig(backend=backend_name, robot=robot, asset_dir=asset_dir, num_envs=num_envs, threads=2,
+                            torch_threads=1, ppo=PPOConfig(steps_per_env=steps))
+    configs = {"local": base, **{f"ray{k}": dataclasses.replace(base, collector="ray", workers=k, threads=1)
+                                 for k in workers}}
+    started = address == "local" and not ray.is_initialized()
+    if started:     # one Ray for every collector of the benchmark: they collect in turn, never at once
+        ray.init(address="local", num_cpus=sum(workers), include_dashboard=False, log_to_driver=False)
+    trainers, samples = {}, {name: [] for name in configs}
+    try:
+        for name, cfg in configs.items():
+            trainers[name] = build_trainer(cfg, address)
+            trainers[name].rollout.collect()               # warm-up: starts the workers, resets the worlds
+        for _ in range(rounds):
+            for name, trainer in trainers.items():
+                t0 = time.perf_counter()
+                batch = trainer.rollout.collect()
+                samples[name].append(batch.numel() / (time.perf_counter() - t0))
+    finally:
+        for trainer in trainers.values():
+            trainer.close()
+        if started:
+            ray.shutdown()
+    local = np.asarray(samples["local"])
+    return [{"collector": name, "workers": cfg.workers, "num_envs": num_envs,
+             "frames_per_s": float(np.median(samples[name])),
+             "vs_local": float(np.median(np.asarray(samples[name]) / local)), "rounds": samples[name]}
+            for name, cfg in configs.items()]
+
+
+def run_scaling(backend_name: str, robot="default", worlds: tuple[int, ...] = SCALING_WORLDS, threads: int = 2,
+                seconds: float = 1.0, rounds: int = 3, ray_workers: tuple[int, ...] = (), ray_num_envs: int = 64,
+                ray_steps: int = 16, address: str = "local", asset_dir=None) -> dict:
+    """`bgr bench --scaling`: physics steps/s against the number of worlds, and the Ray collector's frames/s."""
+    spec = load_robot(robot, asset_dir=asset_dir)
+    scene = SceneSpec(robot=spec, objects=default_objects()[:1])
+    out = {"backend": backend_name, "robot": spec.name, "threads": threads,
+           "scaling": measure_scaling(backend_name, scene, tuple(worlds), threads, seconds, rounds),
+           "machine": {"cpus": os.cpu_count(), "processor": platform.processor() or platform.machine(),
+                       "python": platform.python_version(), "torch": torch.__version__}}
+    if ray_workers:
+        out["collectors"] = measure_collectors(backend_name, robot, ray_num_envs, tuple(ray_workers), ray_steps,
+                                               rounds, address, asset_dir)
+    return out
+
+
+def format_scaling(r: dict) -> str:
+    lines = [f"bench --scaling: {r['backend']} / {r['robot']}, {r['threads']} physics threads, "
+             f"{r['machine']['cpus']} CPUs, medians of {len(r['scaling'][0]['rounds'])} interleaved rounds",
+             *(f"  {s['num_envs']:>5} worlds   {s['physics_steps_per_s']:>10.0f} physics steps/s"
+               f"   ({s['per_world_steps_per_s']:.0f} per world)" for s in r["scaling"])]
+    for c in r.get("collectors", []):
+        who = "local collector, 2 threads  " if c["collector"] == "local" else \
+            f"Ray collector, {c['workers']} worker{'s' if c['workers'] > 1 else ' '}   "
+        lines.append(f"  {who}{c['num_envs']} worlds   {c['frames_per_s']:>8.0f} frames/s   ({c['vs_local']:.2f}x local)")
+    return "\n".join(lines)

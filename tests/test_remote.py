@@ -105,7 +105,9 @@ def test_two_workers_step_their_own_worlds_and_resume_exactly(local_ray, tmp_pat
     finally:
         uninterrupted.close()
     assert batches[0].shape == (4, 5)
-    assert_same_tensordicts(batches[0][:2], first_alone)     # worker 0: the run's seed and the learner's RNG
+    learnt = ("advantage", "value_target")               # the learner's, from a critic pass over all worlds
+    assert_same_tensordicts(batches[0][:2].exclude(*learnt), first_alone.exclude(*learnt))   # worker 0: the run's
+    # seed and the learner's RNG
     assert not torch.equal(batches[0]["observation"][2:], batches[0]["observation"][:2])   # worker 1: its own
 
     killed = build_trainer(two)

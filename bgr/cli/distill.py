@@ -5,8 +5,9 @@ from __future__ import annotations
 from dataclasses import replace
 from pathlib import Path
 
-from bgr.cli.flags import (backend_flag, check_backends, non_negative_float, non_negative_int, objects_mixture_flag,
-                           output_folder, positive_int, randomize_flag, robot_flags, run_config_of, spawn_flag)
+from bgr.cli.flags import (backend_flag, check_backends, check_collector, collector_flags, non_negative_float,
+                           non_negative_int, objects_mixture_flag, output_folder, positive_int, randomize_flag,
+                           robot_flags, run_config_of, spawn_flag)
 from bgr.errors import UsageError
 from bgr.learn.dagger import DAggerConfig
 from bgr.learn.distill import StudentRunConfig, distill_student
@@ -46,6 +47,7 @@ def register(sub) -> None:
     p.add_argument("--batch-size", type=positive_int, default=None, help="minibatch size")
     p.add_argument("--lr", type=non_negative_float, default=None, help="Adam learning rate")
     randomize_flag(p, "the DAgger rollouts")
+    collector_flags(p)
     p.add_argument("--checkpoint-minutes", type=non_negative_float, default=5.0,
                    help="checkpoint period; default: %(default)s")
     p.add_argument("--out", type=Path, default=None, help="run folder (default: runs/student-DATE)")
@@ -68,15 +70,18 @@ def student_config(ns):
                             student_obs=ns.student_obs or "q_cmd",
                             randomization=parse_randomization(ns.randomize),
                             init="" if ns.init is None else str(ns.init),
-                            mix_backends=tuple(ns.mix_backends or ()), spawn=ns.spawn or "")
+                            mix_backends=tuple(ns.mix_backends or ()), collector=ns.collector or "local",
+                            workers=ns.workers or 1, spawn=ns.spawn or "")
 
 
 def run(ns) -> int:
     check_backends(ns.backend, *(ns.mix_backends or ()))
+    check_collector(ns)
     if ns.resume is None and ns.teacher is None:
         raise UsageError("--teacher PATH (a RUN/policy.pt of `bgr train`) or --resume RUN is required")
-    cfg = run_config_of(ns, student_config, frozen=("randomize", "init", "mix_backends", "spawn"))
+    cfg = run_config_of(ns, student_config, frozen=("randomize", "init", "mix_backends", "spawn", "collector",
+                                                                 "workers"))
     folder = distill_student(cfg, output_folder(ns.out), ns.resume,
-                             budget=ns.budget if ns.resume is not None else None)
+                             budget=ns.budget if ns.resume is not None else None, ray_address=ns.ray_address)
     print(f"student run finished: {folder}/policy.pt")
     return 0

@@ -109,6 +109,29 @@ def spawn_flag(parser: argparse.ArgumentParser) -> None:
                         help="object spawn box on the table in world metres (default: the task's 0.45,0.60,-0.12,0.12)")
 
 
+def collector_flags(parser: argparse.ArgumentParser) -> None:
+    """`--collector`, `--workers`, `--ray-address` of `bgr train` and `bgr distill` (docs/scale.md)."""
+    parser.add_argument("--collector", choices=("local", "ray"), default=None,
+                        help="who steps the worlds: this process (local) or --workers Ray workers, each of --num-envs "
+                             "/ --workers worlds and --threads physics threads (ray); default: local")
+    parser.add_argument("--workers", type=positive_int, default=None, help="Ray workers of --collector ray; default 1")
+    parser.add_argument("--ray-address", default="local", metavar="ADDRESS",
+                        help="the Ray cluster of --collector ray: local (a Ray of this machine for the run), auto (the "
+                             "cluster `ray start` made here, or $RAY_ADDRESS) or HOST:PORT; may change on --resume; "
+                             "default: %(default)s")
+
+
+def check_collector(ns: argparse.Namespace) -> None:
+    """Refuse `--collector ray` without the `ray` extra, and a `--ray-address` a local run would ignore."""
+    if ns.collector == "ray":
+        from bgr.learn.remote import ray_available
+
+        if not ray_available():
+            raise UsageError("--collector ray: the ray package is not installed (pip install 'bgr[ray]')")
+    elif ns.ray_address != "local" and ns.resume is None:
+        raise UsageError(f"--ray-address {ns.ray_address}: only a --collector ray run uses a Ray cluster")
+
+
 def check_backends(*names: str) -> None:
     """Refuse the first engine in `names` that is unknown or not installed (BackendUnavailable, a BgrError)."""
     for name in names:

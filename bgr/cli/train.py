@@ -5,8 +5,9 @@ from __future__ import annotations
 from dataclasses import replace
 from pathlib import Path
 
-from bgr.cli.flags import (backend_flag, check_backends, non_negative_float, non_negative_int, objects_mixture_flag,
-                           output_folder, positive_int, randomize_flag, robot_flags, run_config_of, spawn_flag)
+from bgr.cli.flags import (backend_flag, check_backends, check_collector, collector_flags, non_negative_float,
+                           non_negative_int, objects_mixture_flag, output_folder, positive_int, randomize_flag,
+                           robot_flags, run_config_of, spawn_flag)
 from bgr.learn.ppo import PPOConfig
 from bgr.learn.train import TeacherRunConfig, check_beta, train_teacher
 from bgr.objects.library import object_mixture
@@ -43,6 +44,7 @@ def register(sub) -> None:
     p.add_argument("--mix-backends", nargs="+", default=None, metavar="ENGINE",
                    help="a mixed-engine run: these engines' worlds join --backend's in every PPO iteration "
                         "(--num-envs split evenly); default: none")
+    collector_flags(p)
     p.add_argument("--checkpoint-minutes", type=non_negative_float, default=5.0,
                    help="checkpoint period; default: %(default)s")
     p.add_argument("--out", type=Path, default=None, help="run folder (default: runs/teacher-DATE)")
@@ -77,14 +79,17 @@ def teacher_config(ns):
                             num_envs=ns.num_envs, seed=ns.seed, threads=ns.threads,
                             torch_threads=ns.torch_threads, budget=ns.budget or TeacherRunConfig.budget,
                             checkpoint_minutes=ns.checkpoint_minutes, ppo=ppo, task=task,
-                            mix_backends=tuple(ns.mix_backends or ()),
+                            mix_backends=tuple(ns.mix_backends or ()), collector=ns.collector or "local",
+                            workers=ns.workers or 1,
                             init="" if ns.init is None else str(ns.init))
 
 
 def run(ns) -> int:
     check_backends(ns.backend, *(ns.mix_backends or ()))
+    check_collector(ns)
     cfg = run_config_of(ns, teacher_config, frozen=("beta", "randomize", "init", "critic_warmup", "mix_backends",
-                                                                "spawn"))
-    folder = train_teacher(cfg, output_folder(ns.out), ns.resume, budget=ns.budget if ns.resume is not None else None)
+                                                                "spawn", "collector", "workers"))
+    folder = train_teacher(cfg, output_folder(ns.out), ns.resume, budget=ns.budget if ns.resume is not None else None,
+                           ray_address=ns.ray_address)
     print(f"teacher run finished: {folder}/policy.pt")
     return 0

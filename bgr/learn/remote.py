@@ -159,8 +159,8 @@ class RayRollout:
     """
 
     def __init__(self, env: TransformedEnv, policy: torch.nn.Module, steps: int, exploration: ExplorationType, *,
-                 make_env: Callable[[int, int], EnvBase], workers: int, worlds: int, seed: int, address: str = "local",
-                 threads: int = 1):
+                 make_env: Callable[[int, int], EnvBase], workers: int, worlds: int, seed: int,
+                 address: str = "local", threads: int = 1):
         if workers < 1 or worlds < 1 or steps < 1:
             raise ValueError(f"RayRollout: workers, worlds and steps must be positive, got {workers}, {worlds}, {steps}")
         self.env, self.policy, self.steps, self.exploration = env, policy, int(steps), exploration
