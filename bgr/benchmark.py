@@ -20,6 +20,8 @@ import torch
 
 from bgr.backends import make_backend
 from bgr.envs.grasp_lift import GraspLiftEnv
+from bgr.learn.ppo import PPOConfig
+from bgr.learn.train import TeacherRunConfig, build_trainer
 from bgr.objects.library import default_objects
 from bgr.robot.loader import load_robot
 from bgr.scene import SceneSpec
@@ -208,10 +210,7 @@ def measure_collectors(backend_name: str, robot: str, num_envs: int, workers: tu
     """Frames/s of the teacher's collector (policy inference included, as in `bgr train`): in this process
     on two physics threads, and on Ray with each number of `workers` (one physics thread each, the
     worlds split among them); one batch of `steps` steps per collector and round, interleaved; medians."""
-    import ray
-
-    from bgr.learn.ppo import PPOConfig
-    from bgr.learn.train import TeacherRunConfig, build_trainer
+    import ray      # the optional extra: imported only when the Ray collector is measured
 
     base = TeacherRunConfig(backend=backend_name, robot=robot, asset_dir=asset_dir, num_envs=num_envs, threads=2,
                             torch_threads=1, ppo=PPOConfig(steps_per_env=steps))
@@ -266,5 +265,6 @@ def format_scaling(r: dict) -> str:
     for c in r.get("collectors", []):
         who = "local collector, 2 threads  " if c["collector"] == "local" else \
             f"Ray collector, {c['workers']} worker{'s' if c['workers'] > 1 else ' '}   "
-        lines.append(f"  {who}{c['num_envs']} worlds   {c['frames_per_s']:>8.0f} frames/s   ({c['vs_local']:.2f}x local)")
+        lines.append(f"  {who}{c['num_envs']} worlds   {c['frames_per_s']:>8.0f} frames/s"
+                     f"   ({c['vs_local']:.2f}x local)")
     return "\n".join(lines)

@@ -9,6 +9,7 @@ from bgr.cli.flags import (backend_flag, check_backends, flag_value, output_fold
                            robot_flags)
 from bgr.errors import UsageError
 from bgr.io import atomic_write_json
+from bgr.learn.remote import ray_available
 
 
 def register(sub) -> None:
@@ -46,8 +47,6 @@ def run(ns) -> int:
     if ns.scaling:
         workers = flag_value("--ray-workers", positive_ints, ns.ray_workers) if ns.ray_workers else ()
         if workers:
-            from bgr.learn.remote import ray_available
-
             if not ray_available():
                 raise UsageError("--ray-workers: the ray package is not installed (pip install 'bgr[ray]')")
         result = run_scaling(ns.backend, ns.robot, flag_value("--worlds", positive_ints, ns.worlds), ns.threads,

@@ -12,6 +12,7 @@ from pathlib import Path
 from bgr.backends import backend_class
 from bgr.errors import BgrError, OutputConflict, UsageError
 from bgr.evaluate import DEFAULT_NUM_ENVS
+from bgr.learn.remote import ray_available
 from bgr.tasks.perturbations import Perturbation, parse_perturbation
 
 EVAL_NUM_ENVS_HELP = f"parallel worlds; episodes stream through them (0: one per episode, at most {DEFAULT_NUM_ENVS})"
@@ -124,8 +125,6 @@ def collector_flags(parser: argparse.ArgumentParser) -> None:
 def check_collector(ns: argparse.Namespace) -> None:
     """Refuse `--collector ray` without the `ray` extra, and a `--ray-address` a local run would ignore."""
     if ns.collector == "ray":
-        from bgr.learn.remote import ray_available
-
         if not ray_available():
             raise UsageError("--collector ray: the ray package is not installed (pip install 'bgr[ray]')")
     elif ns.ray_address != "local" and ns.resume is None:

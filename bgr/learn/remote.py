@@ -25,8 +25,12 @@ from torchrl.collectors import BaseCollector
 from torchrl.envs import EnvBase, ExplorationType, TransformedEnv
 
 from bgr.control.synergy import synergy_from_state, synergy_state
-from bgr.errors import UsageError
+from bgr.errors import BgrError, UsageError
 from bgr.learn.rollout import EpisodeStats, Rollout
+
+class RayStartError(BgrError):
+    """Ray could not be started or reached at the given address."""
+
 
 WORKER_SEED_STRIDE = 10_007     # world seed of worker k: the run seed + k * stride (worker 0: the run's own)
 
@@ -162,7 +166,8 @@ class RayRollout:
                  make_env: Callable[[int, int], EnvBase], workers: int, worlds: int, seed: int,
                  address: str = "local", threads: int = 1):
         if workers < 1 or worlds < 1 or steps < 1:
-            raise ValueError(f"RayRollout: workers, worlds and steps must be positive, got {workers}, {worlds}, {steps}")
+            raise ValueError(f"RayRollout: workers, worlds and steps must be positive, got {workers}, {worlds}, "
+                             f"{steps}")
         self.env, self.policy, self.steps, self.exploration = env, policy, int(steps), exploration
         self.make_env, self.workers, self.worlds, self.seed = make_env, int(workers), int(worlds), int(seed)
         self.address, self.threads = address or "local", max(1, int(threads))
@@ -185,7 +190,12 @@ class RayRollout:
         if self.address == "local":              # a Ray of this machine for the run, just big enough
             init["num_cpus"] = max(1, round(self.workers * self.cpus))
         if not ray.is_initialized():
-            ray.init(**init, include_dashboard=False, log_to_driver=False)
+            try:
+                ray.init(**init, include_dashboard=False, log_to_driver=False)
+            except Exception as err:      # (Ray raises a bare Exception when its node starts late)
+                raise RayStartError(f"--ray-address {self.address}: Ray did not start or connect ({err}); on a loaded "
+                                    "machine start it once with `ray start --head` and pass --ray-address auto "
+                                    "(docs/scale.md)") from None
             self._owns_ray = True
         have, need = ray.cluster_resources().get("CPU", 0.0), self.workers * self.cpus
         if have < need:

@@ -23,6 +23,7 @@ from pathlib import Path
 from bgr.errors import FileFormatError, MissingFileError, UsageError
 from bgr.io import atomic_write_json, atomic_write_text, remove_temporaries
 from bgr.learn.checkpoint import load_checkpoint, save_checkpoint
+from bgr.learn.remote import RayRollout
 
 
 COLLECTORS = ("local", "ray")
@@ -90,8 +91,6 @@ def ray_collector(cfg: RunSetup, make, address: str = "local"):
     """The collector factory of a `--collector ray` run (PPOTrainer's and DAggerTrainer's `collector`):
     `workers` RayRollout workers of num_envs / workers worlds each, made by make(engine, worlds, seed)
     on the workers, with `threads` physics threads each (0: one)."""
-    from bgr.learn.remote import RayRollout
-
     worlds = cfg.num_envs // cfg.workers
     engine, threads = cfg.backend, max(1, cfg.threads)
     return lambda env, policy, steps, exploration: RayRollout(
