@@ -19,6 +19,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from functools import partial
 
+import numpy as np
 import torch
 from tensordict import TensorDictBase
 from torchrl.collectors import BaseCollector
@@ -58,6 +59,18 @@ def _fresh_rng(policy, seed: int) -> dict:
     gen = torch.Generator().manual_seed(seed)
     return {"torch": gen.get_state(), "generator": None if getattr(policy, "generator", None) is None
             else torch.Generator().manual_seed(seed + 1).get_state()}
+
+
+def _owned(x):
+    """`x` with every tensor and array copied: what Ray hands back are views of one shared, read-only buffer
+    (zero-copy), which torch.save refuses and an env must not write through."""
+    if isinstance(x, dict):
+        return {k: _owned(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return type(x)(_owned(v) for v in x)
+    if isinstance(x, (torch.Tensor, TensorDictBase)):
+        return x.clone()
+    return x.copy() if isinstance(x, np.ndarray) else x
 
 
 def build_worker_env(make_env: Callable[[int, int], EnvBase], transform, synergy, k: int, seed: int) -> EnvBase:
@@ -219,7 +232,7 @@ class RayRollout:
         collector = self._start()
         weights = ray.put({k: v.detach().clone() for k, v in self.policy.state_dict().items()})
         self.rng[0] = _rng_of(self.policy)
-        out = collector.map_fn("collect_batch", [(weights, rng) for rng in self.rng])
+        out = _owned(collector.map_fn("collect_batch", [(weights, rng) for rng in self.rng]))
         batches = [b for b, _ in out]
         self.rng = [r for _, r in out]
         _set_rng(self.policy, self.rng[0])          # the learner goes on from where worker 0 left its streams
@@ -231,7 +244,7 @@ class RayRollout:
 
     def state_dict(self) -> dict:
         """Every worker's worlds, carrier and policy memory, their streams (k > 0) and the episode statistics."""
-        workers = self._start().map_fn("worker_state")
+        workers = _owned(self._start().map_fn("worker_state"))
         return {"workers": workers, "rng": self.rng[1:], "stats": self.stats.state_dict()}
 
     def load_state_dict(self, state: dict) -> None:
