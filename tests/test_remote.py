@@ -33,8 +33,8 @@ def local_ray():
     deadline; a failed start is retried twice."""
     for attempt in range(3):
         try:
-            ray.init(**({} if os.environ.get("RAY_ADDRESS") else {"num_cpus": 2}), include_dashboard=False,
-                     log_to_driver=False)
+            ray.init(**({} if os.environ.get("RAY_ADDRESS") else {"address": "local", "num_cpus": 2}),
+                     include_dashboard=False, log_to_driver=False)
             break
         except Exception:                               # Ray raises a bare Exception on that timeout
             if attempt == 2:
