@@ -12,6 +12,7 @@ from pathlib import Path
 from bgr.backends import backend_class
 from bgr.errors import BgrError, OutputConflict, UsageError
 from bgr.evaluate import DEFAULT_NUM_ENVS
+from bgr.learn.remote import ray_available
 from bgr.tasks.perturbations import Perturbation, parse_perturbation
 
 EVAL_NUM_ENVS_HELP = f"parallel worlds; episodes stream through them (0: one per episode, at most {DEFAULT_NUM_ENVS})"
@@ -107,6 +108,27 @@ def objects_mixture_flag(parser: argparse.ArgumentParser) -> None:
 def spawn_flag(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--spawn", default=None, metavar="XMIN,XMAX,YMIN,YMAX",
                         help="object spawn box on the table in world metres (default: the task's 0.45,0.60,-0.12,0.12)")
+
+
+def collector_flags(parser: argparse.ArgumentParser) -> None:
+    """`--collector`, `--workers`, `--ray-address` of `bgr train` and `bgr distill` (docs/scale.md)."""
+    parser.add_argument("--collector", choices=("local", "ray"), default=None,
+                        help="who steps the worlds: this process (local) or --workers Ray workers, each of --num-envs "
+                             "/ --workers worlds and --threads physics threads (ray); default: local")
+    parser.add_argument("--workers", type=positive_int, default=None, help="Ray workers of --collector ray; default 1")
+    parser.add_argument("--ray-address", default="local", metavar="ADDRESS",
+                        help="the Ray cluster of --collector ray: local (a Ray of this machine for the run), auto (the "
+                             "cluster `ray start` made here, or $RAY_ADDRESS) or HOST:PORT; may change on --resume; "
+                             "default: %(default)s")
+
+
+def check_collector(ns: argparse.Namespace) -> None:
+    """Refuse `--collector ray` without the `ray` extra, and a `--ray-address` a local run would ignore."""
+    if ns.collector == "ray":
+        if not ray_available():
+            raise UsageError("--collector ray: the ray package is not installed (pip install 'bgr[ray]')")
+    elif ns.ray_address != "local" and ns.resume is None:
+        raise UsageError(f"--ray-address {ns.ray_address}: only a --collector ray run uses a Ray cluster")
 
 
 def check_backends(*names: str) -> None:
