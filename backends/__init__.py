@@ -20,6 +20,7 @@ _REGISTRY: dict[str, tuple[str, str]] = {
     "mujoco": ("bgr.backends.mujoco", "mujoco"),
     "sapien": ("bgr.backends.sapien", "sapien"),
     "pybullet": ("bgr.backends.pybullet", "pybullet"),
+    "mujoco_warp": ("bgr.backends.mujoco_warp", "mujoco_warp"),
 }
 
 

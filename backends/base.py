@@ -67,6 +67,11 @@ class Backend(ABC):
             raise ValueError(f"the {self.name} backend does not build scene obstacles or a socket "
                              "(SceneSpec.obstacles / socket); use an engine that does (bgr backends)")
 
+    @property
+    def device(self) -> str:
+        """Where the engine keeps its arrays ("cpu", "cuda:0"); the contract's arrays are numpy whatever it is."""
+        return "cpu"
+
     # ----------------------------------------------------------------- time
     @property
     def dt(self) -> float:

@@ -24,20 +24,12 @@ from bgr.backends.inputs import (
     float_rows, joint_commands, object_choice, object_frictions, object_masses, object_poses, obstacle_poses, servo_gains,
     world_ids,
 )
+from bgr.backends.mujoco.contacts import hand_object_contacts, robot_self_contacts
+from bgr.backends.mujoco.frames import to_joint_velocity, to_world_velocity
 from bgr.backends.mujoco.scene import (
     SceneLayout, VariantCompiler, layout_signature, pd_actuator_params, scene_layout,
 )
 from bgr.scene import SceneSpec
-
-
-def _quat_to_mat(q: np.ndarray) -> np.ndarray:
-    """(..., 4) wxyz unit quaternions -> (..., 3, 3) rotation matrices."""
-    w, x, y, z = np.moveaxis(np.asarray(q, dtype=float), -1, 0)
-    return np.stack([
-        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
-    ], -2)
 
 
 class MujocoBackend(Backend):
@@ -136,7 +128,7 @@ class MujocoBackend(Backend):
         qpos[np.ix_(ids, L.joint_qpos)] = q
         qvel[np.ix_(ids, L.joint_dof)] = qd
         qpos[ids, L.object_qpos:L.object_qpos + 7] = pose
-        qvel[ids, L.object_dof:L.object_dof + 6] = self._to_joint_velocity(pose[:, 3:], vel)
+        qvel[ids, L.object_dof:L.object_dof + 6] = to_joint_velocity(pose[:, 3:], vel)
         self._last_q_cmd[ids], self._last_qd_cmd[ids] = q, 0.0
         self._write_held_ctrl(ids)
         self._fault[ids] = False
@@ -214,16 +206,7 @@ class MujocoBackend(Backend):
     def object_state(self):
         L = self.layout
         pose = self._qpos[:, L.object_qpos:L.object_qpos + 7].copy()
-        v = self._qvel[:, L.object_dof:L.object_dof + 6]
-        rot = _quat_to_mat(pose[:, 3:])
-        ang = np.einsum("nij,nj->ni", rot, v[:, 3:])
-        return pose, np.concatenate([v[:, :3], ang], axis=1)
-
-    @staticmethod
-    def _to_joint_velocity(quat: np.ndarray, vel: np.ndarray) -> np.ndarray:
-        """World-frame (v, w) -> free-joint qvel (v world, w in the body frame)."""
-        rot = _quat_to_mat(quat)
-        return np.concatenate([vel[:, :3], np.einsum("nji,nj->ni", rot, vel[:, 3:])], axis=1)
+        return pose, to_world_velocity(pose[:, 3:], self._qvel[:, L.object_dof:L.object_dof + 6])
 
     def link_pose(self, link: str) -> np.ndarray:
         if link not in self._links:
@@ -256,44 +239,15 @@ class MujocoBackend(Backend):
 
     def contacts(self, env_id: int) -> Contacts:
         i = int(world_ids(env_id, self.num_envs)[0])
-        m = self.models[i]
         d = self._batch.get_data(i)
-        mujoco.mj_forward(m, d)
-        L = self.layout
-        link_of_body = {int(b): k for k, b in enumerate(L.contact_bodies)}
-        pts, nrm, frc, lnk = [], [], [], []
-        f6 = np.zeros(6)
-        for c in range(d.ncon):
-            con = d.contact[c]
-            b1, b2 = int(m.geom_bodyid[con.geom1]), int(m.geom_bodyid[con.geom2])
-            if b2 == L.object_body and b1 in link_of_body:
-                sign, link = 1.0, link_of_body[b1]
-            elif b1 == L.object_body and b2 in link_of_body:
-                sign, link = -1.0, link_of_body[b2]
-            else:
-                continue
-            mujoco.mj_contactForce(m, d, c, f6)
-            pts.append(np.array(con.pos))
-            nrm.append(sign * np.array(con.frame[:3]))   # frame row 0: normal from geom1 to geom2
-            frc.append(max(f6[0], 0.0))
-            lnk.append(link)
-        if not pts:
-            return Contacts(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0, dtype=np.int64))
-        return Contacts(np.array(pts), np.array(nrm), np.array(frc), np.array(lnk, dtype=np.int64))
+        mujoco.mj_forward(self.models[i], d)
+        return hand_object_contacts(self.models[i], d, self.layout)
 
     def self_contacts(self, env_id: int) -> tuple[SelfContact, ...]:
         i = int(world_ids(env_id, self.num_envs)[0])
-        m = self.models[i]
         d = self._batch.get_data(i)
-        mujoco.mj_forward(m, d)
-        robot = set(self.layout.robot_bodies.tolist())
-        out = []
-        for c in range(d.ncon):
-            con = d.contact[c]
-            b1, b2 = int(m.geom_bodyid[con.geom1]), int(m.geom_bodyid[con.geom2])
-            if b1 in robot and b2 in robot and con.dist < 0:
-                out.append(SelfContact(m.body(b1).name, m.body(b2).name, float(con.dist)))
-        return tuple(out)
+        mujoco.mj_forward(self.models[i], d)
+        return robot_self_contacts(self.models[i], d, self.layout)
 
     def faults(self) -> np.ndarray:
         return self._fault.copy()
@@ -305,7 +259,7 @@ class MujocoBackend(Backend):
         _, vel = self.object_state()
         L = self.layout
         quat = self._qpos[ids, L.object_qpos + 3:L.object_qpos + 7]
-        self._qvel[ids, L.object_dof:L.object_dof + 6] = self._to_joint_velocity(quat, vel[ids] + delta)
+        self._qvel[ids, L.object_dof:L.object_dof + 6] = to_joint_velocity(quat, vel[ids] + delta)
 
     def set_object_pose(self, env_ids, pose) -> None:
         ids = world_ids(env_ids, self.num_envs)

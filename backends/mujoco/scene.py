@@ -216,6 +216,63 @@ def build_spec(scene: SceneSpec, object_index: int, scale: float = 1.0,
         raise IndexError(f"object_index {object_index}: scene has {len(scene.objects)} objects")
     if not scale > 0:
         raise ValueError(f"scale: expected > 0, got {scale}")
+    spec, q = _scene_head(scene, robot_spec)
+    obj = scene.objects[object_index].scaled(scale)
+    _add_object(spec, obj, slots if slots is not None else object_slots(scene), q, scene.table)
+    _scene_tail(spec, scene)
+    return spec
+
+
+def build_union_spec(scene: SceneSpec, variants, robot_spec: mujoco.MjSpec | None = None) -> mujoco.MjSpec:
+    """One MjSpec whose object body holds the geoms of every (object index, scale) in `variants`, in order.
+
+    For engines that batch worlds on one model (MuJoCo Warp): a world shows one variant by keeping
+    that variant's geoms in place and moving the others far away; the body's mass properties are the
+    first variant's (an engine sets them per world). Everything else is `build_spec`'s scene.
+    """
+    if not variants:
+        raise ValueError("build_union_spec: expected at least one (object index, scale) variant")
+    objs = []
+    for k, s in variants:
+        if not 0 <= k < len(scene.objects):
+            raise IndexError(f"object_index {k}: scene has {len(scene.objects)} objects")
+        if not s > 0:
+            raise ValueError(f"scale: expected > 0, got {s}")
+        objs.append(scene.objects[k].scaled(s))
+    spec, q = _scene_head(scene, robot_spec)
+    body = _add_object_body(spec, objs[0], q, scene.table)
+    for v, obj in enumerate(objs):
+        parts = object_parts(obj)
+        for slot, part in enumerate(parts):
+            geom = body.add_geom(name=union_geom_name(v, slot), **_part_geom_kwargs(part, obj))
+            if part.shape == "mesh":
+                v_, f = convex_hull(part.mesh_file, part.size[0])
+                spec.add_mesh(name=union_mesh_name(v, slot), uservert=v_.ravel().tolist(), userface=f.ravel().tolist())
+                geom.meshname = union_mesh_name(v, slot)
+            else:
+                geom.size = list(part.size) + [0.0] * (3 - len(part.size))
+    _scene_tail(spec, scene)
+    return spec
+
+
+def union_geom_name(variant: int, slot: int) -> str:
+    """Name of part `slot` of variant `variant` in a union model (variant 0's first part keeps OBJECT_GEOM)."""
+    return OBJECT_GEOM if variant == slot == 0 else f"{OBJECT_GEOM}_v{variant}_{slot}"
+
+
+def union_mesh_name(variant: int, slot: int) -> str:
+    return f"bgr_objmesh_v{variant}_{slot}"
+
+
+def object_rest_pose(table, obj: ObjectSpec) -> np.ndarray:
+    """(7,) pose of `obj` (already scaled) resting upright on the table's top centre: its body's qpos0."""
+    normal = np.array([np.sin(table.pitch), 0.0, np.cos(table.pitch)])        # R_y(pitch) @ z, as in _scene_head
+    return np.concatenate([np.asarray(table.top_center, dtype=float) + rest_height(obj) * normal,
+                           _quat_pitch(table.pitch)])
+
+
+def _scene_head(scene: SceneSpec, robot_spec: mujoco.MjSpec | None):
+    """The spec up to the object: robot at its mount, options, table. Returns (spec, the table's quaternion)."""
     phys = scene.physics
     robot = scene.robot
     # The scene is built on top of the robot's own spec (no attach: names stay the URDF's).
@@ -254,9 +311,13 @@ def build_spec(scene: SceneSpec, object_index: int, scale: float = 1.0,
         name=TABLE_GEOM, type=mujoco.mjtGeom.mjGEOM_BOX, size=list(t.half_extents), pos=center.tolist(),
         quat=q.tolist(), friction=[t.friction, 0.005, 0.0001], rgba=[0.55, 0.45, 0.35, 1.0],
     )
+    return spec, q
 
-    obj = scene.objects[object_index].scaled(scale)
-    _add_object(spec, obj, slots if slots is not None else object_slots(scene), normal, q, t)
+
+def _scene_tail(spec: mujoco.MjSpec, scene: SceneSpec) -> None:
+    """The spec after the object: obstacles, the socket's exclude, actuators, contact sensors, contact softness."""
+    phys = scene.physics
+    robot = scene.robot
     _add_obstacles(spec, scene)
     if scene.socket is not None:      # the socket, not the table, carries the bulb: only its torque resists turning
         spec.add_exclude(bodyname1="world", bodyname2=OBJECT_BODY)
@@ -280,7 +341,6 @@ def build_spec(scene: SceneSpec, object_index: int, scale: float = 1.0,
                 intprm=[1 << int(mujoco.mjtConDataField.mjCONDATA_FOUND), 0, 1],   # data=found, no reduce, 1 slot
             )
     _set_contact_softness(spec, phys)
-    return spec
 
 
 def _add_obstacles(spec: mujoco.MjSpec, scene: SceneSpec) -> None:
@@ -312,7 +372,7 @@ def socket_frictionloss(scene: SceneSpec) -> np.ndarray | None:
     return np.array([s.hold_force] * 3 + [s.hold_torque, s.hold_torque, s.torque])
 
 
-def _add_object(spec: mujoco.MjSpec, obj: ObjectSpec, slots: ObjectSlots, normal: np.ndarray, q: np.ndarray,
+def _add_object(spec: mujoco.MjSpec, obj: ObjectSpec, slots: ObjectSlots, q: np.ndarray,
                 table) -> None:
     """The object body (free joint, explicit mass properties, one geom per part, padded to the slots) and its meshes."""
     parts = object_parts(obj)
@@ -341,8 +401,28 @@ def _add_object(spec: mujoco.MjSpec, obj: ObjectSpec, slots: ObjectSlots, normal
             store.add_geom(name=f"{MESH_STORE}_{slot}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=mesh_asset_name(slot),
                            contype=0, conaffinity=0, group=5, mass=0.0, rgba=[0.0, 0.0, 0.0, 0.0])
 
-    # Default pose (qpos0): resting upright on the table's top centre.
-    rest = np.asarray(table.top_center, dtype=float) + rest_height(obj) * normal
+    body = _add_object_body(spec, obj, q, table)
+    for slot in range(slots.geoms):
+        if slot < len(parts):
+            part = parts[slot]
+            geom = body.add_geom(name=object_geom_name(slot), **_part_geom_kwargs(part, obj))
+            if part.shape == "mesh":
+                geom.meshname = mesh_asset_name(mesh_of_part[slot])
+            else:
+                geom.size = list(part.size) + [0.0] * (3 - len(part.size))
+        else:
+            # An unused slot: a tiny invisible sphere at the origin that never collides. MuJoCo leaves
+            # geoms with contype = conaffinity = 0 out of the body's BVH (a layout size), so it keeps a
+            # contype bit that no geom's conaffinity has: it is in the BVH, and no pair ever passes the filter.
+            body.add_geom(name=object_geom_name(slot), type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[1e-4, 0.0, 0.0],
+                          mass=0.0, contype=UNUSED_SLOT_CONTYPE, conaffinity=0, group=5, rgba=[0.0, 0.0, 0.0, 0.0],
+                          friction=[obj.friction, 0.005, 0.0001], priority=1)
+
+
+def _add_object_body(spec: mujoco.MjSpec, obj: ObjectSpec, q: np.ndarray, table):
+    """The object body at its default pose (qpos0: resting upright on the table's top centre), free joint,
+    explicit mass properties, no geoms yet."""
+    rest = object_rest_pose(table, obj)[:3]
     body = spec.worldbody.add_body(name=OBJECT_BODY, pos=rest.tolist(), quat=q.tolist())
     body.add_freejoint(name=OBJECT_JOINT)
     # A massless child makes the object body non-"simple" for every shape: MuJoCo treats a free body
@@ -355,26 +435,15 @@ def _add_object(spec: mujoco.MjSpec, obj: ObjectSpec, slots: ObjectSlots, normal
     body.ipos = np.asarray(inertia.com, dtype=float).tolist()
     body.iquat = np.asarray(inertia.quat, dtype=float).tolist()
     body.inertia = np.asarray(inertia.moments, dtype=float).tolist()
-    for slot in range(slots.geoms):
-        if slot < len(parts):
-            part = parts[slot]
-            pq = np.asarray(part.quat, dtype=float)
-            geom = body.add_geom(
-                name=object_geom_name(slot), type=_GEOM_TYPES[part.shape], mass=0.0, priority=1, condim=3,
+    return body
+
+
+def _part_geom_kwargs(part: ObjectPart, obj: ObjectSpec) -> dict:
+    """The MjsGeom fields of one object part (shape, placement, contact priority, the object's friction)."""
+    pq = np.asarray(part.quat, dtype=float)
+    return dict(type=_GEOM_TYPES[part.shape], mass=0.0, priority=1, condim=3,
                 friction=[obj.friction, 0.005, 0.0001], rgba=list(obj.rgba), pos=list(part.pos),
-                quat=(pq / np.linalg.norm(pq)).tolist(),
-            )
-            if part.shape == "mesh":
-                geom.meshname = mesh_asset_name(mesh_of_part[slot])
-            else:
-                geom.size = list(part.size) + [0.0] * (3 - len(part.size))
-        else:
-            # An unused slot: a tiny invisible sphere at the origin that never collides. MuJoCo leaves
-            # geoms with contype = conaffinity = 0 out of the body's BVH (a layout size), so it keeps a
-            # contype bit that no geom's conaffinity has: it is in the BVH, and no pair ever passes the filter.
-            body.add_geom(name=object_geom_name(slot), type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[1e-4, 0.0, 0.0],
-                          mass=0.0, contype=UNUSED_SLOT_CONTYPE, conaffinity=0, group=5, rgba=[0.0, 0.0, 0.0, 0.0],
-                          friction=[obj.friction, 0.005, 0.0001], priority=1)
+                quat=(pq / np.linalg.norm(pq)).tolist())
 
 
 def _set_contact_softness(spec: mujoco.MjSpec, phys) -> None:
@@ -430,6 +499,11 @@ class VariantCompiler:
 
     def compile(self, object_index: int, scale: float = 1.0) -> mujoco.MjModel:
         return _checked(self.spec(object_index, scale).compile(), self.scene)
+
+    def compile_union(self, variants) -> mujoco.MjModel:
+        """One model holding every (object index, scale) of `variants` in its object body (`build_union_spec`)."""
+        robot = self._robot.copy() if self._robot is not None else None
+        return _checked(build_union_spec(self.scene, list(variants), robot).compile(), self.scene)
 
 
 # Model sizes that fix MjData's layout (what Batch.set_models compares); checked per variant for a clear error.
