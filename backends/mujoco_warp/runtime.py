@@ -18,6 +18,7 @@ def start() -> None:
     if _STARTED:
         return
     wp.config.quiet = True
+    wp.config.log_level = wp.LOG_WARNING      # no per-module load report (Warp >= 1.19 logs them at INFO)
     if not os.environ.get("WARP_CACHE_PATH"):
         wp.config.kernel_cache_dir = str(cache_dir("warp"))
     wp.init()

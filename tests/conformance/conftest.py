@@ -20,10 +20,14 @@ from bgr.backends import available_backends, make_backend
 
 # Engines whose joints have a reflected rotor inertia (armature). Bullet has none, but the PyBullet
 # backend's servo emulates it (its joints follow MuJoCo's armature-loaded implicit step; docs/engines.md).
-HAS_ARMATURE = {"mujoco": True, "sapien": True, "pybullet": True}
+HAS_ARMATURE = {"mujoco": True, "sapien": True, "pybullet": True, "mujoco_warp": True}
+# Engines whose cases are in the slow tier: MuJoCo Warp compiles its CPU kernels on first use (minutes from a
+# clean cache; docs/engines.md) and launches ~200 kernels per step.
+SLOW_ENGINES = {"mujoco_warp"}
 
 
-@pytest.fixture(params=available_backends())
+@pytest.fixture(params=[pytest.param(b, marks=pytest.mark.slow) if b in SLOW_ENGINES else b
+                        for b in available_backends()])
 def backend_name(request) -> str:
     """Name of one installed backend; every conformance case runs once per engine."""
     return request.param
