@@ -195,7 +195,7 @@ def test_dropped_compounds_rest_at_the_height_of_their_lowest_part(backend_name,
 
 # PhysX's TGS solver lets a multi-shape body whose shapes carry unequal loads creep (it yaws and slides
 # down an incline below atan(mu); PGS holds it): docs/engines.md, "Compound objects". Measured, not asserted.
-HOLDS_UNEVEN_PATCHES = {"mujoco": True, "pybullet": True, "sapien": False}
+HOLDS_UNEVEN_PATCHES = {"mujoco": True, "pybullet": True, "sapien": False, "mujoco_warp": True}
 
 
 def _incline(make, backend_name: str, offset_deg: float, mu: float, across: bool) -> tuple[float, float, float]:
