@@ -68,6 +68,11 @@ class Backend(ABC):
             raise UsageError(f"the {self.name} backend does not build scene obstacles or a socket yet "
                              "(SceneSpec.obstacles / socket: --scene obstacles or bulb); use --backend mujoco")
 
+    @property
+    def device(self) -> str:
+        """Where the engine keeps its arrays ("cpu", "cuda:0"); the contract's arrays are numpy whatever it is."""
+        return "cpu"
+
     # ----------------------------------------------------------------- time
     @property
     def dt(self) -> float:
