@@ -51,6 +51,9 @@ class Backend(ABC):
     """N independent worlds of `scene`, stepped together."""
 
     name: ClassVar[str]
+    # Where the arrays this backend hands out and takes live: "cpu" for numpy arrays; a GPU engine that keeps
+    # its state in torch tensors names their device ("cuda:0"), and the env then runs its step on them.
+    device: str = "cpu"
 
     def __init__(self, scene: SceneSpec, num_envs: int, *, num_threads: int = 0, seed: int = 0):
         if num_envs < 1:

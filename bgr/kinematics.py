@@ -2,6 +2,8 @@
 
 Engine-free (numpy; the URDF read by bgr.robot.urdf): the arm's low-level controller needs the palm
 pose and its Jacobian for damped least-squares IK, and it must be the same on every physics backend.
+`fk`, `fk_and_jacobian` and `link_frames` take numpy arrays or torch tensors (bgr.arrays.namespace): the
+chain's constants are copied once to each device a tensor path asks for.
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ from typing import Sequence
 
 import numpy as np
 
+from bgr.arrays import asarray, namespace
 from bgr.errors import BgrError
 from bgr.geometry import make_transform, rotvec_exp
 from bgr.robot.spec import RobotSpecError
@@ -68,21 +71,24 @@ def _limits(j: UrdfJoint) -> tuple[float, float, float, float]:
     return lower, upper, get(j.velocity, np.inf), get(j.effort, np.inf)
 
 
-def _joint_transforms(axes: np.ndarray, prismatic: np.ndarray, q: np.ndarray) -> np.ndarray:
+def _joint_transforms(axes: np.ndarray, prismatic: np.ndarray, q: np.ndarray, rev=None) -> np.ndarray:
     """(n, N, 4, 4) motion of every joint about/along its axis by q (N, n), in one vectorised pass.
 
     Joint-major, so each joint's (N, 4, 4) block is contiguous; the rotations come from one
     rotvec_exp call over all joints (the same elementwise arithmetic as one call per joint).
+    axes, prismatic (and rev = ~prismatic) in q's namespace and on its device.
     """
+    xp = namespace(q)
     n = axes.shape[0]
-    v = q.T[:, :, None] * axes[:, None, :]                 # (n, N, 3): q_i * axis_i
-    M = np.zeros((n, q.shape[0], 4, 4))
+    v = xp.permute_dims(q, (1, 0))[:, :, None] * axes[:, None, :]     # (n, N, 3): q_i * axis_i
+    M = np.zeros((n, q.shape[0], 4, 4)) if xp is np else xp.zeros((n, q.shape[0], 4, 4), dtype=q.dtype,
+                                                                     device=q.device)
     M[..., 3, 3] = 1.0
-    rev = ~prismatic
+    rev = ~prismatic if rev is None else rev
     if rev.any():
         M[rev, :, :3, :3] = rotvec_exp(v[rev])
     if prismatic.any():
-        M[prismatic, :, :3, :3] = np.eye(3)
+        M[prismatic, :, :3, :3] = asarray(np.eye(3), xp, like=q)
         M[prismatic, :, :3, 3] = v[prismatic]
     return M
 
@@ -108,6 +114,7 @@ class SerialChain:
         fill = lambda v, d: np.full(n, d) if v is None else np.asarray(v, dtype=float).reshape(n)
         self.lower, self.upper = fill(lower, -np.inf), fill(upper, np.inf)
         self.velocity, self.effort = fill(velocity, np.inf), fill(effort, np.inf)
+        self._on_device: dict = {}   # device -> the constants of _walk as tensors there (see _constants)
 
     @property
     def dof(self) -> int:
@@ -161,33 +168,49 @@ class SerialChain:
                            self.lower, self.upper, self.velocity, self.effort)
 
     def _check_q(self, q) -> np.ndarray:
-        q = np.asarray(q, dtype=float)
+        q = asarray(q, namespace(q))
         if q.ndim != 2 or q.shape[1] != self.dof:
             raise ValueError(f"SerialChain: q must have shape (N, {self.dof}) for joints "
-                             f"{list(self.joint_names)}, got {q.shape}")
+                             f"{list(self.joint_names)}, got {tuple(q.shape)}")
         return q
+
+    def _constants(self, q) -> dict:
+        """base, pre, axes, post, prismatic (and ~prismatic) in q's namespace, on its device (copied once per device)."""
+        xp = namespace(q)
+        if xp is np:
+            return {"base": self.base, "pre": self.pre, "axes": self.axes, "post": self.post,
+                    "prismatic": self.prismatic, "rev": ~self.prismatic}
+        dev = q.device
+        if dev not in self._on_device:
+            put = lambda a, dtype=None: asarray(a, xp, like=q, dtype=dtype)  # noqa: E731
+            self._on_device[dev] = {"base": put(self.base), "pre": put(self.pre), "axes": put(self.axes),
+                                    "post": put(self.post), "prismatic": put(self.prismatic, xp.bool),
+                                    "rev": put(~self.prismatic, xp.bool)}
+        return self._on_device[dev]
 
     def _walk(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Child frame of every movable joint (N,n,4,4), joint axes and origins in world (N,n,3), and the
         last joint's child frame (N,4,4): one pass along the chain."""
+        xp, c = namespace(q), self._constants(q)
         N = q.shape[0]
-        T = np.broadcast_to(self.base, (N, 4, 4))
-        frames = np.empty((N, self.dof, 4, 4))
-        axes_w = np.empty((N, self.dof, 3))
-        origins_w = np.empty((N, self.dof, 3))
-        M = _joint_transforms(self.axes, self.prismatic, q)
+        T = xp.broadcast_to(c["base"], (N, 4, 4))
+        empty = np.empty if xp is np else (lambda shape: xp.empty(shape, dtype=q.dtype, device=q.device))
+        frames = empty((N, self.dof, 4, 4))
+        axes_w = empty((N, self.dof, 3))
+        origins_w = empty((N, self.dof, 3))
+        M = _joint_transforms(c["axes"], c["prismatic"], q, c["rev"])
         for i in range(self.dof):
-            T = T @ self.pre[i]
-            axes_w[:, i] = T[:, :3, :3] @ self.axes[i]
+            T = xp.matmul(T, c["pre"][i])
+            axes_w[:, i] = xp.matmul(T[:, :3, :3], c["axes"][i])
             origins_w[:, i] = T[:, :3, 3]
-            T = T @ M[i]
+            T = xp.matmul(T, M[i])
             frames[:, i] = T
         return frames, axes_w, origins_w, T
 
     def _forward(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Tip pose (N,4,4), joint axes in world (N,n,3) and joint origins in world (N,n,3)."""
         _, axes_w, origins_w, T = self._walk(q)
-        return T @ self.post, axes_w, origins_w
+        return namespace(q).matmul(T, self._constants(q)["post"]), axes_w, origins_w
 
     def fk(self, q) -> np.ndarray:
         """World pose of the tip frame, (N, 4, 4), for joint positions q (N, n)."""
@@ -199,17 +222,21 @@ class SerialChain:
 
     def fk_and_jacobian(self, q) -> tuple[np.ndarray, np.ndarray]:
         """fk(q) and jacobian(q) from one pass along the chain."""
-        T, axes_w, origins_w = self._forward(self._check_q(q))
-        J = np.zeros((T.shape[0], 6, self.dof))
-        a, lever = axes_w.transpose(2, 0, 1), (T[:, None, :3, 3] - origins_w).transpose(2, 0, 1)   # (3, N, n)
+        q = self._check_q(q)
+        xp = namespace(q)
+        T, axes_w, origins_w = self._forward(q)
+        J = np.zeros((T.shape[0], 6, self.dof)) if xp is np else xp.zeros((T.shape[0], 6, self.dof),
+                                                                          dtype=q.dtype, device=q.device)
+        a, lever = xp.permute_dims(axes_w, (2, 0, 1)), xp.permute_dims(T[:, None, :3, 3] - origins_w, (2, 0, 1))   # (3, N, n)
         # Revolute: [a x lever; a], written out (np.cross's arithmetic, without its overhead); prismatic: [a; 0].
         J[:, 0] = a[1] * lever[2] - a[2] * lever[1]
         J[:, 1] = a[2] * lever[0] - a[0] * lever[2]
         J[:, 2] = a[0] * lever[1] - a[1] * lever[0]
-        J[:, 3:] = axes_w.transpose(0, 2, 1)
+        J[:, 3:] = xp.permute_dims(axes_w, (0, 2, 1))
         if self.prismatic.any():
-            J[:, :3, self.prismatic] = axes_w[:, self.prismatic].transpose(0, 2, 1)
-            J[:, 3:, self.prismatic] = 0.0
+            pri = self._constants(q)["prismatic"]
+            J[:, :3, pri] = xp.permute_dims(axes_w[:, pri], (0, 2, 1))
+            J[:, 3:, pri] = 0.0
         return T, J
 
     def link_frames(self, q) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -1,9 +1,13 @@
-"""Damped least-squares IK (batched) and the arm's joint-command integration with limits."""
+"""Damped least-squares IK (batched) and the arm's joint-command integration with limits.
+
+numpy arrays or torch tensors in, the same kind out (bgr.arrays.namespace).
+"""
 
 from __future__ import annotations
 
 import numpy as np
 
+from bgr.arrays import asarray, namespace
 from bgr.control._shapes import as_batch
 
 
@@ -12,20 +16,22 @@ def dls_ik(jacobian, twist, damping) -> np.ndarray:
 
     jacobian (N, 6, n) [linear; angular], twist (N, 6), damping lambda >= 0: scalar or (N,).
     """
-    J = np.asarray(jacobian, dtype=float)
-    tw = np.asarray(twist, dtype=float)
+    xp = namespace(jacobian, twist)
+    J = asarray(jacobian, xp)
+    tw = asarray(twist, xp, like=J)
     if J.ndim != 3:
-        raise ValueError(f"dls_ik(jacobian): expected shape (N, m, n), got {J.shape}")
+        raise ValueError(f"dls_ik(jacobian): expected shape (N, m, n), got {tuple(J.shape)}")
     N, m, _ = J.shape
-    if tw.shape != (N, m):
-        raise ValueError(f"dls_ik(twist): expected shape {(N, m)}, got {tw.shape}")
-    lam = np.asarray(damping, dtype=float)
-    if np.any(lam < 0):
+    if tuple(tw.shape) != (N, m):
+        raise ValueError(f"dls_ik(twist): expected shape {(N, m)}, got {tuple(tw.shape)}")
+    lam = asarray(damping, xp, like=J)
+    if xp.any(lam < 0):
         raise ValueError("dls_ik(damping): must be >= 0")
-    lam2 = np.broadcast_to(lam.reshape(-1, 1, 1) if lam.ndim else lam, (N, 1, 1)) ** 2
-    A = J @ J.transpose(0, 2, 1) + lam2 * np.eye(m)
-    y = np.linalg.solve(A, tw[:, :, None])
-    return (J.transpose(0, 2, 1) @ y)[:, :, 0]
+    lam2 = xp.broadcast_to(xp.reshape(lam, (-1, 1, 1)) if lam.ndim else lam, (N, 1, 1)) ** 2
+    Jt = xp.permute_dims(J, (0, 2, 1))
+    A = xp.matmul(J, Jt) + lam2 * asarray(np.eye(m), xp, like=J)
+    y = xp.linalg.solve(A, tw[:, :, None])
+    return xp.matmul(Jt, y)[:, :, 0]
 
 
 def clip_velocity(qd, qd_max) -> np.ndarray:
@@ -34,16 +40,17 @@ def clip_velocity(qd, qd_max) -> np.ndarray:
     qd_max: scalar, (n,) per joint (numpy broadcasting, like joint limits) or (N, n).
     """
     qd = as_batch(qd, "clip_velocity(qd)")
+    xp = namespace(qd)
     N, n = qd.shape
     try:
-        lim = np.broadcast_to(np.asarray(qd_max, dtype=float), (N, n))
-    except ValueError:
+        lim = xp.broadcast_to(asarray(qd_max, xp, like=qd), (N, n))
+    except (ValueError, RuntimeError):
         raise ValueError(f"clip_velocity(qd_max): shape {np.shape(qd_max)} does not broadcast to {(N, n)}") from None
-    if np.any(lim < 0):
+    if xp.any(lim < 0):
         raise ValueError("clip_velocity(qd_max): must be >= 0")
     with np.errstate(divide="ignore", invalid="ignore"):
-        ratio = np.where(np.abs(qd) > lim, lim / np.abs(qd), 1.0)
-    return qd * ratio.min(axis=1, keepdims=True)
+        ratio = xp.where(xp.abs(qd) > lim, lim / xp.abs(qd), 1.0)
+    return qd * xp.min(ratio, axis=1, keepdims=True)
 
 
 def arm_command_sequence(q_cmd0, qd, dt: float, nstep: int, lower, upper, qd_max) -> tuple[np.ndarray, np.ndarray]:
@@ -54,29 +61,30 @@ def arm_command_sequence(q_cmd0, qd, dt: float, nstep: int, lower, upper, qd_max
     rate (zero on a joint held at its limit). Limits: (n,) per joint or (N, n). A previous command
     outside the limits is first clipped into them.
     """
-    q = as_batch(q_cmd0, "arm_command_sequence(q_cmd0)").copy()
+    q = as_batch(q_cmd0, "arm_command_sequence(q_cmd0)")
+    xp = namespace(q)
     N, n = q.shape
     if not (dt > 0):
         raise ValueError(f"arm_command_sequence(dt): must be > 0, got {dt}")
     if int(nstep) != nstep or nstep < 1:
         raise ValueError(f"arm_command_sequence(nstep): must be a positive integer, got {nstep}")
     try:
-        lo = np.broadcast_to(np.asarray(lower, dtype=float), (N, n))
-        hi = np.broadcast_to(np.asarray(upper, dtype=float), (N, n))
-    except ValueError:
+        lo = xp.broadcast_to(asarray(lower, xp, like=q), (N, n))
+        hi = xp.broadcast_to(asarray(upper, xp, like=q), (N, n))
+    except (ValueError, RuntimeError):
         raise ValueError(f"arm_command_sequence: lower {np.shape(lower)} / upper {np.shape(upper)} "
                          f"do not broadcast to {(N, n)}") from None
-    if np.any(lo > hi):
+    if xp.any(lo > hi):
         raise ValueError("arm_command_sequence: lower > upper for some joint")
-    if np.shape(qd) != (N, n):
-        raise ValueError(f"arm_command_sequence(qd): expected shape {(N, n)}, got {np.shape(qd)}")
+    if tuple(qd.shape) != (N, n):
+        raise ValueError(f"arm_command_sequence(qd): expected shape {(N, n)}, got {tuple(qd.shape)}")
     qd = clip_velocity(qd, qd_max)
-    q = np.clip(q, lo, hi)
-    # Time-major buffer (row 0: the clipped previous command) and np.maximum/np.minimum, which are
-    # np.clip's arithmetic without its per-call overhead: the same numbers, at about half the cost.
-    q_seq = np.empty((int(nstep) + 1, N, n))
-    q_seq[0] = q
+    q = xp.clip(q, lo, hi)
+    # Time-major rows (row 0: the clipped previous command) and maximum/minimum, which are clip's
+    # arithmetic without its per-call overhead: the same numbers, at about half the cost.
+    rows = [q]
     increment = qd * dt
-    for k in range(1, int(nstep) + 1):
-        np.minimum(np.maximum(q_seq[k - 1] + increment, lo, out=q_seq[k]), hi, out=q_seq[k])
-    return q_seq[1:].transpose(1, 0, 2), (np.diff(q_seq, axis=0) / dt).transpose(1, 0, 2)
+    for _ in range(int(nstep)):
+        rows.append(xp.minimum(xp.maximum(rows[-1] + increment, lo), hi))
+    q_seq = xp.stack(rows)
+    return xp.permute_dims(q_seq[1:], (1, 0, 2)), xp.permute_dims(xp.diff(q_seq, axis=0) / dt, (1, 0, 2))

@@ -11,6 +11,10 @@ joint space: the DLS/QP command, integrated as without smoothing, is the positio
 re-targets at every physics step (to arrive at rest: see smooth_sequence), and the jerk-limited
 output goes to the servos. The IK and the QP keep linearising at their own (unsmoothed) command, so smoothing adds
 a bounded lag and never changes what they solve; without a smoother nothing changes.
+
+With `tensor_device` the controller's state (previous command, limits, Eq. 4 parameters) lives in torch
+tensors on that device and `step` runs the same pure functions on them (bgr.arrays): the DLS arm and
+Eq. 4 only; the QP arm (OSQP) and the smoother (Ruckig) are host libraries and refuse a tensor device.
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from bgr.arm.interface import ArmCommand
+from bgr.arrays import asarray, assign, namespace, on_device
 from bgr.control._shapes import per_world
 from bgr.control.ik import arm_command_sequence, dls_ik
 from bgr.control.twist import bounded_twist, pose_error
@@ -107,11 +112,14 @@ class LowLevelController:
     codes of the last step (0 = OK; any other code commanded zero arm velocity).
     smoother: Ruckig smoothing of the arm commands (module docstring), stepped every config.dt; None:
     the arm commands go to the servos as integrated.
+    tensor_device: None keeps the state in numpy arrays; a torch device ("cpu", "cuda:0") keeps it in
+    tensors there, and `step` then takes and returns tensors (module docstring).
     """
 
     def __init__(self, chain: SerialChain, num_envs: int, n_hand: int, arm_lower, arm_upper, arm_qd_max,
                  hand_v_max, hand_d, config: LowLevelConfig = LowLevelConfig(),
-                 qp_arm: "QPArmController | None" = None, smoother: "JointSmoother | None" = None):
+                 qp_arm: "QPArmController | None" = None, smoother: "JointSmoother | None" = None,
+                 tensor_device: str | None = None):
         if int(num_envs) != num_envs or num_envs < 1:
             raise ValueError(f"LowLevelController(num_envs): expected a positive integer, got {num_envs}")
         if int(n_hand) != n_hand or n_hand < 0:
@@ -135,6 +143,13 @@ class LowLevelController:
                              f"{smoother.limits.dof} joints, dt {smoother.dt} s; the controller has "
                              f"{self.num_envs}, {self.n_arm}, {config.dt} s")
         self.smoother = smoother
+        if tensor_device is not None:
+            if self.qp_arm is not None or smoother is not None:
+                raise ValueError("LowLevelController(tensor_device): the QP arm and the smoother run on the host "
+                                 "(numpy); use arm_controller 'dls' without smoothing on a tensor device")
+            for name in ("arm_lower", "arm_upper", "arm_qd_max", "hand_v_max", "hand_d", "q_cmd"):
+                setattr(self, name, on_device(getattr(self, name), tensor_device))
+        self.tensor_device = tensor_device
 
     def _qp_arm(self, qp_arm: "QPArmController | None") -> "QPArmController | None":
         cfg, horizon = self.config, self.config.dt * self.config.nstep
@@ -176,42 +191,44 @@ class LowLevelController:
     def reset(self, env_ids, q) -> None:
         """Set the previous commands of worlds env_ids (None = all) to q (len(env_ids), nq), e.g. the reset state."""
         ids = self._ids(env_ids)
-        q = np.asarray(q, dtype=float)
-        if q.shape != (len(ids), self.nq):
-            raise ValueError(f"LowLevelController.reset(q): expected shape {(len(ids), self.nq)}, got {q.shape}")
-        self.q_cmd[ids] = q
+        q = asarray(q, namespace(q))
+        if tuple(q.shape) != (len(ids), self.nq):
+            raise ValueError(f"LowLevelController.reset(q): expected shape {(len(ids), self.nq)}, got {tuple(q.shape)}")
+        assign(self.q_cmd, ids, q)
         if self.smoother is not None:
             self.smoother.reset(ids, q[:, :self.n_arm])
 
     def set_hand_speed(self, env_ids, v_max, d) -> None:
         """Per-world Eq. 4 parameters for worlds env_ids: scalars, (len,) or (len, n_hand)."""
         ids = self._ids(env_ids)
-        self.hand_v_max[ids] = per_world(v_max, len(ids), self.n_hand, "set_hand_speed(v_max)")
-        self.hand_d[ids] = per_world(d, len(ids), self.n_hand, "set_hand_speed(d)")
+        assign(self.hand_v_max, ids, per_world(v_max, len(ids), self.n_hand, "set_hand_speed(v_max)"))
+        assign(self.hand_d, ids, per_world(d, len(ids), self.n_hand, "set_hand_speed(d)"))
 
     def step(self, arm_command: ArmCommand, hand_q_tgt, q_arm) -> tuple[np.ndarray, np.ndarray]:
         """Commands for the next nstep physics steps: (q_cmd_seq, qd_cmd_seq), each (N, nstep, nq).
 
         arm_command: its palm_target (N, 7) is tracked (its engage signal acts on the hand through
-        hand_targets); hand_q_tgt (N, n_hand); q_arm (N, n_arm) measured arm joint positions.
+        hand_targets); hand_q_tgt (N, n_hand); q_arm (N, n_arm) measured arm joint positions. On a
+        tensor device every array is taken there (the palm target too) and the commands are tensors.
         """
         if not isinstance(arm_command, ArmCommand):
             raise TypeError(f"LowLevelController.step(arm_command): expected ArmCommand, "
                             f"got {type(arm_command).__name__}")
-        palm_target = arm_command.palm_target
+        xp, ref = namespace(self.q_cmd), self.q_cmd
+        palm_target = asarray(arm_command.palm_target, xp, like=ref)
         if palm_target.shape[0] != self.num_envs:
             raise ValueError(f"LowLevelController.step: ArmCommand has {palm_target.shape[0]} worlds, "
                              f"controller {self.num_envs}")
-        if np.isnan(self.q_cmd).any():
+        if xp.any(xp.isnan(self.q_cmd)):
             raise RuntimeError("LowLevelController.step: reset() every world before the first step")
         N, na, nh, cfg = self.num_envs, self.n_arm, self.n_hand, self.config
-        q_arm = np.asarray(q_arm, dtype=float)
-        if q_arm.shape != (N, na):
-            raise ValueError(f"LowLevelController.step(q_arm): expected shape {(N, na)}, got {q_arm.shape}")
-        hand_q_tgt = np.asarray(hand_q_tgt, dtype=float)
-        if hand_q_tgt.shape != (N, nh):
+        q_arm = asarray(q_arm, xp, like=ref)
+        if tuple(q_arm.shape) != (N, na):
+            raise ValueError(f"LowLevelController.step(q_arm): expected shape {(N, na)}, got {tuple(q_arm.shape)}")
+        hand_q_tgt = asarray(hand_q_tgt, xp, like=ref)
+        if tuple(hand_q_tgt.shape) != (N, nh):
             raise ValueError(f"LowLevelController.step(hand_q_tgt): expected shape {(N, nh)}, "
-                             f"got {hand_q_tgt.shape}")
+                             f"got {tuple(hand_q_tgt.shape)}")
         arm_prev, hand_prev = self.q_cmd[:, :na], self.q_cmd[:, na:]
         q_lin = q_arm if cfg.error_source == "measured" else arm_prev
         if self.qp_arm is None:
@@ -226,9 +243,9 @@ class LowLevelController:
             hand_q, hand_qd = integrate_command(hand_prev, hand_q_tgt, self.hand_v_max, self.hand_d,
                                                 cfg.dt, cfg.nstep)
         else:
-            hand_q = hand_qd = np.zeros((N, cfg.nstep, 0))
-        self.q_cmd = np.concatenate([arm_q[:, -1], hand_q[:, -1]], axis=1)
-        return np.concatenate([servo_q, hand_q], axis=2), np.concatenate([servo_qd, hand_qd], axis=2)
+            hand_q = hand_qd = xp.zeros((N, cfg.nstep, 0), dtype=xp.float64, device=self.tensor_device or "cpu")
+        self.q_cmd = xp.concat([arm_q[:, -1], hand_q[:, -1]], axis=1)
+        return xp.concat([servo_q, hand_q], axis=2), xp.concat([servo_qd, hand_qd], axis=2)
 
 
 def smooth_sequence(smoother: "JointSmoother", q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

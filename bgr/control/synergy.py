@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from bgr.arrays import asarray, namespace
 from bgr.io import atomic_write_bytes
 
 _ORTHO_TOL = 1e-5
@@ -50,6 +51,7 @@ class SynergyBasis:
                              f"> {_ORTHO_TOL})")
         object.__setattr__(self, "mean", mean)
         object.__setattr__(self, "basis", basis)
+        object.__setattr__(self, "_on_device", {})    # device -> (mean, basis) as tensors there
         if self.variances is not None:
             var = np.asarray(self.variances, dtype=float)
             if var.ndim != 1 or not k <= var.shape[0] <= n:
@@ -127,28 +129,36 @@ class SynergyBasis:
         return atomic_write_bytes(path, buf.getvalue())
 
     def manifold_projection(self, q) -> np.ndarray:
-        """Pi(q) = W^T W (q - q_bar) + q_bar for q (N, n)."""
-        return (q - self.mean) @ self.basis.T @ self.basis + self.mean
+        """Pi(q) = W^T W (q - q_bar) + q_bar for q (N, n) (numpy, or a torch tensor: mean and basis copied
+        to its device once)."""
+        xp = namespace(q)
+        if xp is np:
+            return (q - self.mean) @ self.basis.T @ self.basis + self.mean
+        if q.device not in self._on_device:
+            self._on_device[q.device] = (asarray(self.mean, xp, like=q), asarray(self.basis, xp, like=q))
+        mean, basis = self._on_device[q.device]
+        return xp.matmul(xp.matmul(q - mean, xp.permute_dims(basis, (1, 0))), basis) + mean
 
 
 def project(q_raw, basis: SynergyBasis | None, beta) -> np.ndarray:
     """Eq. 1: (1 - beta) q + beta Pi(q). basis None is the identity; beta in [0, 1], scalar or (N,)."""
-    q = np.asarray(q_raw, dtype=float)
+    xp = namespace(q_raw)
+    q = asarray(q_raw, xp)
     if q.ndim != 2:
-        raise ValueError(f"project(q_raw): expected shape (N, n), got {q.shape}")
+        raise ValueError(f"project(q_raw): expected shape (N, n), got {tuple(q.shape)}")
     if basis is None:
-        return q.copy()
+        return xp.asarray(q, copy=True)
     if q.shape[1] != basis.dof:
         raise ValueError(f"project(q_raw): {q.shape[1]} joints, synergy basis has {basis.dof}")
-    b = np.asarray(beta, dtype=float)
-    if np.any((b < 0) | (b > 1)):
+    b = asarray(beta, xp, like=q)
+    if xp.any((b < 0) | (b > 1)):
         raise ValueError(f"project(beta): must be in [0, 1], got {beta}")
     if b.ndim == 1:
         if b.shape[0] != q.shape[0]:
             raise ValueError(f"project(beta): per-world beta needs length N={q.shape[0]}, got {b.shape[0]}")
         b = b[:, None]
     elif b.ndim > 1:
-        raise ValueError(f"project(beta): expected a scalar or (N,), got shape {b.shape}")
+        raise ValueError(f"project(beta): expected a scalar or (N,), got shape {tuple(b.shape)}")
     return (1.0 - b) * q + b * basis.manifold_projection(q)
 
 

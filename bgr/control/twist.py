@@ -8,13 +8,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from bgr.arrays import asarray, namespace, vector_norm
 from bgr.geometry import quat_conj, quat_mul, quat_to_rotvec
 
 
 def _poses(x, name: str) -> np.ndarray:
-    a = np.asarray(x, dtype=float)
+    a = asarray(x, namespace(x))
     if a.ndim != 2 or a.shape[1] != 7:
-        raise ValueError(f"{name}: expected poses of shape (N, 7) = (pos, wxyz quat), got {a.shape}")
+        raise ValueError(f"{name}: expected poses of shape (N, 7) = (pos, wxyz quat), got {tuple(a.shape)}")
     return a
 
 
@@ -25,23 +26,24 @@ def pose_error(X_current, X_desired) -> np.ndarray:
     if cur.shape != des.shape:
         raise ValueError(f"pose_error: X_current {cur.shape} and X_desired {des.shape} differ")
     rot = quat_to_rotvec(quat_mul(des[:, 3:], quat_conj(cur[:, 3:])))
-    return np.concatenate([des[:, :3] - cur[:, :3], rot], axis=1)
+    return namespace(cur, des).concat([des[:, :3] - cur[:, :3], rot], axis=1)
 
 
 def _bounded(e: np.ndarray, vmax, slow, name: str) -> np.ndarray:
-    vmax = np.asarray(vmax, dtype=float)
-    slow = np.asarray(slow, dtype=float)
+    xp = namespace(e)
+    vmax = asarray(vmax, xp, like=e)
+    slow = asarray(slow, xp, like=e)
     if vmax.ndim == 1:
         vmax = vmax[:, None]
     if slow.ndim == 1:
         slow = slow[:, None]
-    if np.any(vmax < 0):
+    if xp.any(vmax < 0):
         raise ValueError(f"bounded_twist({name} max): must be >= 0")
-    if np.any(slow <= 0):
+    if xp.any(slow <= 0):
         raise ValueError(f"bounded_twist({name} slowdown): must be > 0")
-    norm = np.linalg.norm(e, axis=1, keepdims=True)
+    norm = vector_norm(e, xp, keepdims=True)
     # |v| = vmax * min(|e| / slow, 1), along e.
-    return vmax * e / np.maximum(norm, slow)
+    return vmax * e / xp.maximum(norm, slow)
 
 
 def bounded_twist(error, max_linear, max_angular, linear_slowdown, angular_slowdown) -> np.ndarray:
@@ -50,8 +52,9 @@ def bounded_twist(error, max_linear, max_angular, linear_slowdown, angular_slowd
     |v| = max_linear * min(|e_p| / linear_slowdown, 1): full speed far away, linear shrink to zero
     within linear_slowdown (m); likewise for rotation (rad). Bounds scalar or (N,) per world.
     """
-    e = np.asarray(error, dtype=float)
+    xp = namespace(error)
+    e = asarray(error, xp)
     if e.ndim != 2 or e.shape[1] != 6:
-        raise ValueError(f"bounded_twist(error): expected shape (N, 6), got {e.shape}")
-    return np.concatenate([_bounded(e[:, :3], max_linear, linear_slowdown, "linear"),
+        raise ValueError(f"bounded_twist(error): expected shape (N, 6), got {tuple(e.shape)}")
+    return xp.concat([_bounded(e[:, :3], max_linear, linear_slowdown, "linear"),
                            _bounded(e[:, 3:], max_angular, angular_slowdown, "angular")], axis=1)

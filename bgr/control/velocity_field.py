@@ -3,12 +3,14 @@
 The command advances toward the target at v_max and slows down linearly within distance d.
 It is integrated from the previous COMMAND, never the measured position, so a finger stopped by
 contact keeps a tracking error that the PD servo turns into grip force.
+numpy arrays or torch tensors in, the same kind out (bgr.arrays.namespace).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from bgr.arrays import namespace
 from bgr.control._shapes import as_batch, per_world
 
 
@@ -21,15 +23,16 @@ def command_rate(q_tgt, q_cmd, v_max, d) -> np.ndarray:
     q_cmd = as_batch(q_cmd, "command_rate(q_cmd)")
     if q_tgt.shape != q_cmd.shape:
         raise ValueError(f"command_rate: q_tgt {q_tgt.shape} and q_cmd {q_cmd.shape} differ")
+    xp = namespace(q_tgt, q_cmd)
     N, n = q_tgt.shape
-    v_max = per_world(v_max, N, n, "command_rate(v_max)")
-    d = per_world(d, N, n, "command_rate(d)")
-    if np.any(v_max < 0):
+    v_max = per_world(v_max, N, n, "command_rate(v_max)", like=q_cmd)
+    d = per_world(d, N, n, "command_rate(d)", like=q_cmd)
+    if xp.any(v_max < 0):
         raise ValueError("command_rate(v_max): must be >= 0")
-    if np.any(d <= 0):
+    if xp.any(d <= 0):
         raise ValueError("command_rate(d): slow-down distance must be > 0")
     # clip(delta / d, -1, 1) is exactly the two cases of Eq. 4.
-    return v_max * np.clip((q_tgt - q_cmd) / d, -1.0, 1.0)
+    return v_max * xp.clip((q_tgt - q_cmd) / d, -1.0, 1.0)
 
 
 def integrate_command(q_cmd0, q_tgt, v_max, d, dt: float, nstep: int) -> tuple[np.ndarray, np.ndarray]:
@@ -41,24 +44,25 @@ def integrate_command(q_cmd0, q_tgt, v_max, d, dt: float, nstep: int) -> tuple[n
     One step never passes the target: if v_max dt > d, Euler would overshoot in the linear zone,
     so the step is limited to the remaining distance (identical to Eq. 4 whenever v_max dt <= d).
     """
-    q_cmd = as_batch(q_cmd0, "integrate_command(q_cmd0)").copy()
+    q_cmd = as_batch(q_cmd0, "integrate_command(q_cmd0)")
     q_tgt = as_batch(q_tgt, "integrate_command(q_tgt)")
+    xp = namespace(q_cmd, q_tgt)
     if not (dt > 0):
         raise ValueError(f"integrate_command(dt): must be > 0, got {dt}")
     if int(nstep) != nstep or nstep < 1:
         raise ValueError(f"integrate_command(nstep): must be a positive integer, got {nstep}")
     N, n = q_cmd.shape
     command_rate(q_tgt, q_cmd, v_max, d)                 # validates shapes and parameters once
-    v_max = per_world(v_max, N, n, "integrate_command(v_max)")
-    d = per_world(d, N, n, "integrate_command(d)")
-    # Time-major buffers (each step's row contiguous) and np.maximum/np.minimum, which are np.clip's
-    # arithmetic without its per-call overhead: the same numbers, at about half the cost.
-    q_seq = np.empty((int(nstep), N, n))
-    steps = np.empty((int(nstep), N, n))
-    for k in range(int(nstep)):
+    v_max = per_world(v_max, N, n, "integrate_command(v_max)", like=q_cmd)
+    d = per_world(d, N, n, "integrate_command(d)", like=q_cmd)
+    # Time-major rows (each step's row contiguous) and maximum/minimum, which are clip's arithmetic
+    # without its per-call overhead: the same numbers, at about half the cost.
+    q_seq, steps = [], []
+    for _ in range(int(nstep)):
         delta = q_tgt - q_cmd
-        rate = v_max * np.minimum(np.maximum(delta / d, -1.0), 1.0)      # Eq. 4, as in command_rate
-        remaining = np.abs(delta)
-        step = np.minimum(np.maximum(rate * dt, -remaining, out=steps[k]), remaining, out=steps[k])
-        q_cmd = np.add(q_cmd, step, out=q_seq[k])
-    return q_seq.transpose(1, 0, 2), (steps / dt).transpose(1, 0, 2)
+        rate = v_max * xp.minimum(xp.maximum(delta / d, -1.0), 1.0)      # Eq. 4, as in command_rate
+        remaining = xp.abs(delta)
+        steps.append(xp.minimum(xp.maximum(rate * dt, -remaining), remaining))
+        q_cmd = q_cmd + steps[-1]
+        q_seq.append(q_cmd)
+    return xp.permute_dims(xp.stack(q_seq), (1, 0, 2)), xp.permute_dims(xp.stack(steps) / dt, (1, 0, 2))

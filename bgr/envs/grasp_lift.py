@@ -10,6 +10,10 @@ The env itself only owns what an env must: the worlds' episode state, resets, se
 An evaluation-time `Perturbation` (bgr.tasks.perturbations) changes servo gains, the Eq. 4 speed
 bound, object friction and mass, delays actions, corrupts the hand readings the policy sees, or
 changes the policy rate; `Perturbation()` leaves every number of the nominal task untouched.
+
+Arrays: a backend whose arrays are numpy (every CPU engine) gets the numpy step; one that hands out
+torch tensors on `Backend.device` gets the same pure functions run on tensors there (bgr.arrays), so
+the step's data stays on the device (docs/architecture.md, "Arrays and devices").
 """
 
 from __future__ import annotations
@@ -25,6 +29,7 @@ from torchrl.envs import EnvBase
 from bgr.arm.fsm import Phase, TrainingArm
 from bgr.arm.timer import TimerArm
 from bgr.arm.interface import ArmInput, ArmModule
+from bgr.arrays import assign, is_numpy, namespace, on_device, to_numpy
 from bgr.backends import make_backend
 from bgr.backends.base import Backend
 from bgr.control.lowlevel import ARM_QD_MAX, LowLevelConfig, LowLevelController
@@ -59,8 +64,9 @@ def encoder_rng(seed: int | None) -> np.random.Generator:
 
 
 def _arrays_of(obj) -> dict[str, np.ndarray]:
-    """Copies of the numpy-array attributes of obj (the mutable per-world state of controllers and modules)."""
-    return {k: v.copy() for k, v in vars(obj).items() if isinstance(v, np.ndarray)}
+    """numpy copies of the array attributes of obj (numpy or tensors: the mutable per-world state of controllers
+    and modules)."""
+    return {k: to_numpy(v).copy() for k, v in vars(obj).items() if isinstance(v, (np.ndarray, torch.Tensor))}
 
 
 # Arrays added to a module after snapshots existed: a snapshot without them keeps the module's values
@@ -77,7 +83,8 @@ def _load_arrays(obj, state: dict, name: str) -> None:
         v = np.asarray(v, dtype=current[k].dtype)
         if v.shape != current[k].shape:
             raise ValueError(f"set_state({name}.{k}): expected shape {current[k].shape}, got {v.shape}")
-        setattr(obj, k, v.copy())
+        was = getattr(obj, k)     # the state goes back where it lived (numpy, or a tensor on its device)
+        setattr(obj, k, torch.as_tensor(v.copy(), device=was.device) if isinstance(was, torch.Tensor) else v.copy())
 
 
 @dataclass
@@ -170,10 +177,17 @@ class GraspLiftEnv(EnvBase):
         if self.scene.robot is None:
             raise ValueError("GraspLiftEnv needs a scene with a robot")
         self.robot = self.scene.robot
+        # The step's arrays: numpy for a numpy backend, else torch tensors on the backend's device.
+        probe = self.backend.joint_state()[0]
+        self.tensor_device = None if is_numpy(namespace(probe)) else str(self.backend.device)
         if not isinstance(perturbation, Perturbation):
             raise TypeError(f"perturbation: expected a bgr.tasks.perturbations.Perturbation, "
                             f"got {type(perturbation).__name__}")
         self.perturbation = perturbation
+        if self.tensor_device is not None and (perturbation.latency_steps or perturbation.encoder_error
+                                               or deployment.arm_controller != "dls"):
+            raise ValueError(f"GraspLiftEnv: the tensor path (backend on {self.tensor_device}) runs the nominal "
+                             "sensing and the DLS arm; latency, encoder error and the QP arm run on numpy backends")
         if perturbation.policy_rate_hz is not None:     # the task as run: its policy step follows the rate
             config = replace(config, physics_steps_per_policy=perturbation.physics_steps_per_policy(
                 self.scene.physics.dt, config.physics_steps_per_policy))
@@ -208,18 +222,21 @@ class GraspLiftEnv(EnvBase):
             arm_qd_max=ARM_QD_MAX, hand_v_max=hand.v_max, hand_d=hand.slow_down_distance,
             config=ll_config, qp_arm=deployment.qp_arm(self.robot, self.chain, num_envs, ll_config, ARM_QD_MAX,
                                                        self.table_z, self.scene.obstacles),
-            smoother=deployment.smoother(self.robot, num_envs, ll_config.dt))
+            smoother=deployment.smoother(self.robot, num_envs, ll_config.dt), tensor_device=self.tensor_device)
         self.last_arm_commands = np.zeros((num_envs, 0, self.chain.dof))   # the last step's arm command sequence
         # The reflex: joint history, action split, Eq. 1 targets and score (the same code a robot runs).
         self.hand = HandModule.for_robot(self.robot, num_envs, synergy=basis, beta=config.beta,
-                                         history=config.history, student_obs=config.student_obs)
+                                         history=config.history, student_obs=config.student_obs,
+                                         tensor_device=self.tensor_device)
         self.kp0, self.kd0 = self.robot.stacked("kp"), self.robot.stacked("kd")
         self.object_index = np.zeros(num_envs, dtype=np.int64)   # index into scene.objects, per world
         self.object_scale = np.ones(num_envs)                     # its scale in the current episode
-        self.action_fault = np.zeros(num_envs, dtype=bool)        # the episode got a non-finite policy action
+        # the episode got a non-finite policy action (where the step's arrays live)
+        self.action_fault = on_device(np.zeros(num_envs, dtype=bool), self.tensor_device, bool)
         self.object_friction = np.ones(num_envs)   # friction coefficient of each world's object (grasp metrics)
         self.episode = EpisodeState(np.zeros((num_envs, 3)), np.zeros((num_envs, 3)), np.zeros(num_envs),
                                     np.zeros(num_envs, dtype=np.int64))
+        self._on_device = self._device_constants()   # goal, z_rest, contact weights where the terms read them
         self.last = {"score": np.zeros(num_envs), "engage": np.zeros(num_envs, bool)}
         self._rng = np.random.default_rng(seed)
         self._noise_rng = encoder_rng(seed)
@@ -231,6 +248,16 @@ class GraspLiftEnv(EnvBase):
         self.obstacle_poses = np.tile(np.array([[*o.center, *o.quat] for o in self.scene.obstacles]).reshape(1, -1, 7),
                                       (num_envs, 1, 1))
         self._make_specs()
+
+    def _device_constants(self) -> dict:
+        """The episode's goal and rest height and the contact weights as the terms read them: the numpy arrays
+        themselves, or tensor copies on the backend's device (refreshed whenever an episode changes them)."""
+        if self.tensor_device is None:
+            return {"goal": self.episode.goal, "z_rest": self.episode.z_rest,
+                    "contact_weights": self.robot.hand.contact_weights}
+        return {"goal": on_device(self.episode.goal, self.tensor_device),
+                "z_rest": on_device(self.episode.z_rest, self.tensor_device),
+                "contact_weights": on_device(self.robot.hand.contact_weights, self.tensor_device)}
 
     def _make_arm(self, arm, lift_delay: float) -> ArmModule:
         """An arm module instance, one of the built-ins ("training": score FSM, "timer"), or a factory
@@ -386,9 +413,10 @@ class GraspLiftEnv(EnvBase):
         self.hand.reset(ids, read, hq)         # at reset the command is q0 (= hq)
         self.pending_valid[ids] = False
         self.pending_actions[ids] = 0.0
-        self.action_fault[ids] = False
-        self.last["score"][ids] = 0.0
-        self.last["engage"][ids] = False
+        assign(self.action_fault, ids, False)
+        assign(self.last["score"], ids, 0.0)
+        assign(self.last["engage"], ids, False)
+        self._on_device = self._device_constants()
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
         if tensordict is not None and "_reset" in tensordict.keys():
@@ -418,13 +446,14 @@ class GraspLiftEnv(EnvBase):
         """
         ids = np.asarray(ids, dtype=np.int64)
         xy = np.asarray(xy, dtype=np.float64).reshape(len(ids), 2)
-        pose, _ = self.backend.object_state()
+        pose = to_numpy(self.backend.object_state()[0])
         new = pose[ids].copy()
         new[:, :2] = xy
         self.backend.set_object_pose(ids, new)
         shift = xy - pose[ids, :2]
         self.episode.object_estimate[ids, :2] += shift
         self.episode.goal[ids, :2] += shift
+        self._on_device = self._device_constants()
 
     # ------------------------------------------------------------------ step
     def _palm_pose(self, q: np.ndarray) -> np.ndarray:
@@ -434,14 +463,19 @@ class GraspLiftEnv(EnvBase):
         each policy step pays for one palm FK instead of two.
         """
         q_arm = q[:, self.robot.arm_slice]
-        cached = self._palm_cache
-        if cached is None or not np.array_equal(cached[0], q_arm):
-            cached = self._palm_cache = (q_arm.copy(), mat_to_pose(self.chain.fk(q_arm)))
-        return cached[1].copy()
+        xp, cached = namespace(q_arm), self._palm_cache
+        if xp is np:
+            if cached is None or not np.array_equal(cached[0], q_arm):
+                cached = self._palm_cache = (q_arm.copy(), mat_to_pose(self.chain.fk(q_arm)))
+            return cached[1].copy()
+        if cached is None or not bool(xp.all(cached[0] == q_arm)):
+            cached = self._palm_cache = (xp.asarray(q_arm, copy=True), mat_to_pose(self.chain.fk(q_arm)))
+        return xp.asarray(cached[1], copy=True)
 
     def _arm_input(self, palm_pose: np.ndarray, score: np.ndarray) -> ArmInput:
-        return ArmInput(palm_pose=palm_pose, object_estimate=self.episode.object_estimate.copy(),
-                        score=score, time=self.episode.steps * self.policy_dt)
+        """The arm module's input (numpy: the arm modules run on the host; a tensor path copies palm and score here)."""
+        return ArmInput(palm_pose=to_numpy(palm_pose), object_estimate=self.episode.object_estimate.copy(),
+                        score=to_numpy(score), time=self.episode.steps * self.policy_dt)
 
     def _delay(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Latency FIFO: push this step's action, return the one given k steps ago and whether it exists."""
@@ -455,23 +489,28 @@ class GraspLiftEnv(EnvBase):
         return "non-finite policy action" if self.action_fault[i] else self.backend.fault_reason(i)
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        action = tensordict["action"].detach().cpu().numpy().astype(np.float64)
-        bad = ~np.isfinite(action).all(axis=1)
+        if self.tensor_device is None:
+            action = tensordict["action"].detach().cpu().numpy().astype(np.float64)
+        else:
+            action = tensordict["action"].detach().to(device=self.tensor_device, dtype=torch.float64)
+        xp = namespace(action)
+        bad = ~xp.all(xp.isfinite(action), axis=1)
         if bad.any():        # a NaN never reaches the physics: the world faults (its episode ends) ...
             self.action_fault |= bad
-            action = np.where(bad[:, None], 0.0, action)
-        action, given = self._delay(action)
+            action = xp.where(bad[:, None], 0.0, action)
+        action, given = self._delay(action) if xp is np else (action, ~bad)   # (tensor path: no latency)
         given = given & ~bad  # ... and acts this step with the hold action
         raw, score = self.hand.split(action)
         spec, be = self.robot, self.backend
         hand = spec.hand_slice
         if not given.all():                    # the hold action: score 0 (see the class docstring)
-            score = np.where(given, score, 0.0)
+            score = xp.where(given, score, 0.0)
         q, _ = be.joint_state()
         command = self.arm.act(self._arm_input(self._palm_pose(q), score))
         q_tgt = self.hand.targets(raw, command.engage)
         if not given.all():                    # ... and the engaged hand holds its current command
-            q_tgt = np.where((command.engage & ~given)[:, None], self.controller.q_cmd[:, hand], q_tgt)
+            engage = command.engage if xp is np else xp.asarray(command.engage, device=action.device)
+            q_tgt = xp.where((engage & ~given)[:, None], self.controller.q_cmd[:, hand], q_tgt)
         q_seq, qd_seq = self.controller.step(command, q_tgt, q[:, spec.arm_slice])
         self.last_arm_commands = q_seq[:, :, spec.arm_slice]
         be.step(q_seq, qd_seq)
@@ -483,8 +522,9 @@ class GraspLiftEnv(EnvBase):
         frame = self._frame(reading)
         self.hand.record(frame.hand_q, self.controller.q_cmd[:, hand], q_tgt)
         out = self._observe(frame)
-        truncated = terminations.truncated(self.episode.steps, self.max_steps, out["terminated"].reshape(-1).numpy())
-        out["truncated"] = torch.as_tensor(truncated).reshape(-1, 1)
+        truncated = terminations.truncated(torch.as_tensor(self.episode.steps, device=self.device), self.max_steps,
+                                           out["terminated"].reshape(-1))
+        out["truncated"] = truncated.reshape(-1, 1)
         out["done"] = out["terminated"] | out["truncated"]
         return out
 
@@ -503,10 +543,11 @@ class GraspLiftEnv(EnvBase):
 
     def _frame(self, reading: Reading) -> Frame:
         """The snapshot the task's terms read: the reading, the palm pose, the hand q the policy sees, the episode."""
+        c = self._on_device
         return Frame(flags=reading.flags, object_pose=reading.object_pose, object_vel=reading.object_vel,
                      palm_pose=self._palm_pose(reading.q), hand_q=self._hand_reading(reading.q[:, self.robot.hand_slice]),
-                     faults=reading.faults, goal=self.episode.goal, z_rest=self.episode.z_rest, table_z=self.table_z,
-                     contact_weights=self.robot.hand.contact_weights)
+                     faults=reading.faults, goal=c["goal"], z_rest=c["z_rest"], table_z=self.table_z,
+                     contact_weights=c["contact_weights"])
 
     def _observe(self, frame: Frame) -> TensorDict:
         """Observations, reward and termination of every world from the task's terms (truncation: the caller's)."""
@@ -518,9 +559,9 @@ class GraspLiftEnv(EnvBase):
         lifting = getattr(self.arm, "lifting", None)
         if lifting is None:
             lifting = getattr(self.arm, "phase", np.zeros(N, int)) == int(Phase.LIFT)
-        f32 = lambda x: torch.as_tensor(np.asarray(x, dtype=np.float32), device=self.device)  # noqa: E731
+        f32 = lambda x: self._tensor(x, np.float32, torch.float32)  # noqa: E731
         col = lambda x: f32(x).reshape(N, 1)  # noqa: E731
-        bcol = lambda x: torch.as_tensor(np.asarray(x, bool), device=self.device).reshape(N, 1)  # noqa: E731
+        bcol = lambda x: self._tensor(x, bool, torch.bool).reshape(N, 1)  # noqa: E731
         return TensorDict(
             {
                 **{k: f32(v) for k, v in obs.items()},
@@ -537,11 +578,18 @@ class GraspLiftEnv(EnvBase):
                 "reward": col(reward),
                 "done": bcol(terminated),
                 "terminated": bcol(terminated),
-                "truncated": bcol(np.zeros(N, bool)),
+                "truncated": torch.zeros((N, 1), dtype=torch.bool, device=self.device),
             },
             batch_size=[N],
             device=self.device,
         )
+
+    def _tensor(self, x, np_dtype, dtype) -> torch.Tensor:
+        """x (numpy, or a tensor of the tensor path) as a tensor of `dtype` on the env's device (one cast, rounding
+        to nearest either way)."""
+        if isinstance(x, torch.Tensor):
+            return x.to(device=self.device, dtype=dtype)
+        return torch.as_tensor(np.asarray(x, dtype=np_dtype), device=self.device)
 
     # ------------------------------------------------------------------ exact resume
     @property
@@ -554,10 +602,10 @@ class GraspLiftEnv(EnvBase):
         and the perturbation's state (latency FIFO, current encoder errors)."""
         return {"backend": self.backend.get_state(), "controller": _arrays_of(self.controller),
                 "arm": _arrays_of(self.arm), "history": _arrays_of(self.history),
-                "episode": _arrays_of(self.episode), "last": {k: v.copy() for k, v in self.last.items()},
+                "episode": _arrays_of(self.episode), "last": {k: to_numpy(v).copy() for k, v in self.last.items()},
                 "object_index": self.object_index.copy(), "object_scale": self.object_scale.copy(),
                 "object_friction": self.object_friction.copy(), "deck": self.deck.state_dict(),
-                "action_fault": self.action_fault.copy(),
+                "action_fault": to_numpy(self.action_fault).copy(),
                 "rng": self._rng.bit_generator.state, "episodes_started": self._episodes_started,
                 "perturbation": {"name": self.perturbation.name, "pending_actions": self.pending_actions.copy(),
                                  "pending_valid": self.pending_valid.copy(),
@@ -570,7 +618,7 @@ class GraspLiftEnv(EnvBase):
         for name in ("controller", "arm", "history", "episode"):
             _load_arrays(getattr(self, name), state[name], name)
         self.object_index[:] = np.asarray(state["object_index"], dtype=np.int64)
-        self.action_fault[:] = np.asarray(state.get("action_fault", np.zeros(self.num_envs)), dtype=bool)
+        self.action_fault = on_device(state.get("action_fault", np.zeros(self.num_envs)), self.tensor_device, bool)
         if "deck" in state:     # (snapshots from before the stratified draws have neither)
             self.deck.load_state_dict(state["deck"])
             self.object_scale[:] = np.asarray(state["object_scale"], dtype=np.float64)
@@ -579,7 +627,8 @@ class GraspLiftEnv(EnvBase):
             raise ValueError("set_state: the snapshot has no 'object_friction' (neither the env's nor the backend's)")
         self.object_friction[:] = np.asarray(friction, dtype=np.float64)
         for k in self.last:
-            self.last[k] = np.asarray(state["last"][k], dtype=self.last[k].dtype).copy()
+            self.last[k] = np.asarray(state["last"][k], dtype=to_numpy(self.last[k]).dtype).copy()
+        self._on_device = self._device_constants()
         self._rng.bit_generator.state = state["rng"]
         self._episodes_started = int(state["episodes_started"])
         p = state.get("perturbation")

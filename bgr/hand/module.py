@@ -1,4 +1,4 @@
-"""The hand module: the blind grasp reflex of N hands, in numpy, with no TorchRL and no simulator.
+"""The hand module: the blind grasp reflex of N hands, in numpy (or torch tensors), with no TorchRL and no simulator.
 
 Per policy step it owns what lies between the hand's encoders and its servos: the joint history
 the student sees (Eq. 3), the policy call, the split of the action into joint targets and the
@@ -11,12 +11,16 @@ the real-robot runtime all drive the reflex through this one class:
     ... the arm module turns the score into engage ...
     q_tgt = hand.targets(raw, engage)               # -> low-level controller (Eq. 4) -> servos
     hand.record(q_read_next, q_cmd_next, q_tgt)     # after the physics (or the robot) has moved
+
+With `tensor_device` the history and the joint vectors live in torch tensors there and every per-step
+method takes and returns tensors (the same functions: bgr.arrays); resets may pass numpy rows.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from bgr.arrays import namespace, on_device
 from bgr.control.synergy import SynergyBasis
 from bgr.hand.history import JointHistory
 from bgr.hand.targets import hand_targets, score_from_action, split_action
@@ -31,7 +35,7 @@ class HandModule:
     """Joint history, action split, Eq. 1 targets and grasp score of N hands (numpy arrays, (N, n) each)."""
 
     def __init__(self, num_envs: int, lower, upper, pregrasp, *, synergy: SynergyBasis | None = None,
-                 beta: float = 0.5, history: int = 5, student_obs: str = "q_cmd"):
+                 beta: float = 0.5, history: int = 5, student_obs: str = "q_cmd", tensor_device: str | None = None):
         if student_obs not in STUDENT_OBS:
             raise ValueError(f"HandModule(student_obs): expected one of {STUDENT_OBS}, got {student_obs!r}")
         self.lower, self.upper = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
@@ -39,7 +43,9 @@ class HandModule:
         self.dof = len(self.lower)
         self.num_envs = int(num_envs)
         self.synergy, self.beta, self.student_obs = synergy, float(beta), student_obs
-        self.history = JointHistory(self.num_envs, history, self.dof)
+        self.history = JointHistory(self.num_envs, history, self.dof, tensor_device)
+        # lower, upper, pre-grasp where the per-step arrays live (the same numpy arrays without a device)
+        self._joints = tuple(on_device(a, tensor_device) for a in (self.lower, self.upper, self.pregrasp))
 
     @classmethod
     def for_robot(cls, robot, num_envs: int, **kwargs) -> "HandModule":
@@ -56,7 +62,9 @@ class HandModule:
     def reset(self, ids: np.ndarray, q_read: np.ndarray, q_cmd: np.ndarray) -> None:
         """Start episodes in worlds `ids`: every frame is the reading; the error is against the command,
         or (mode "q_tgt", before any target exists) against the pre-grasp posture."""
-        ref = np.broadcast_to(self.pregrasp, q_read.shape) if self.student_obs == "q_tgt" else q_cmd
+        xp = namespace(q_read)
+        pre = self.pregrasp if xp is np else xp.asarray(self.pregrasp, device=q_read.device)
+        ref = xp.broadcast_to(pre, q_read.shape) if self.student_obs == "q_tgt" else q_cmd
         self.history.reset(ids, q_read, q_read - ref)
 
     def record(self, q_read: np.ndarray, q_cmd: np.ndarray, q_tgt: np.ndarray) -> None:
@@ -66,7 +74,7 @@ class HandModule:
     def observation(self) -> np.ndarray:
         """(N, obs_dim): H frames of q, then (modes q_cmd, q_tgt) H frames of the error, oldest first."""
         if self.student_obs == "q":
-            return self.history.q.reshape(self.num_envs, -1)
+            return namespace(self.history.q).reshape(self.history.q, (self.num_envs, -1))
         return self.history.observation()
 
     def split(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -76,4 +84,4 @@ class HandModule:
 
     def targets(self, raw: np.ndarray, engage: np.ndarray) -> np.ndarray:
         """q_tgt (N, n): Eq. 1 on the joint ranges where engaged, the pre-grasp posture elsewhere."""
-        return hand_targets(raw, engage, self.lower, self.upper, self.pregrasp, self.synergy, self.beta)
+        return hand_targets(raw, engage, *self._joints, self.synergy, self.beta)

@@ -1,4 +1,7 @@
-"""What the grasp-and-lift terms read after a step or a reset: one snapshot of every world, each quantity read once."""
+"""What the grasp-and-lift terms read after a step or a reset: one snapshot of every world, each quantity read once.
+
+Its arrays are all numpy, or all torch tensors on the backend's device (the env's tensor path).
+"""
 
 from __future__ import annotations
 

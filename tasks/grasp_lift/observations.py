@@ -4,6 +4,7 @@ The teacher sees contact flags, the object in the palm frame and the hand joints
 the object's world position and velocity. The blind student's observation (H frames of hand q and,
 per student observation mode, of q - q_cmd, q - q_tgt or nothing) is the hand module's joint
 history (bgr.hand.module), the same code a robot runs; here only its normalisation lives.
+The terms take a Frame of numpy arrays or of torch tensors and return the same kind (bgr.arrays).
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from bgr.arrays import namespace
 from bgr.geometry import quat_apply, quat_conj
 from bgr.tasks.grasp_lift.frame import Frame
 
@@ -26,13 +28,14 @@ def object_in_palm(palm_pose: np.ndarray, object_pos: np.ndarray) -> np.ndarray:
 
 def teacher(f: Frame, cfg: GraspLiftConfig) -> np.ndarray:
     """(N, L + 3 + n): contact flags, the object in the palm frame, hand q as read."""
-    return np.concatenate([f.flags.astype(np.float64), object_in_palm(f.palm_pose, f.object_pose[:, :3]), f.hand_q],
-                          axis=1)
+    xp = namespace(f.flags)
+    return xp.concat([xp.astype(f.flags, xp.float64), object_in_palm(f.palm_pose, f.object_pose[:, :3]), f.hand_q],
+                     axis=1)
 
 
 def critic(f: Frame, cfg: GraspLiftConfig) -> np.ndarray:
     """(N, L + 3 + n + 9): the teacher's observation, then the object's world position and velocity."""
-    return np.concatenate([teacher(f, cfg), f.object_pose[:, :3], f.object_vel], axis=1)
+    return namespace(f.object_pose).concat([teacher(f, cfg), f.object_pose[:, :3], f.object_vel], axis=1)
 
 
 TERMS = {"observation": teacher, "critic_observation": critic}

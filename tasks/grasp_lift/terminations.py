@@ -1,6 +1,7 @@
 """Termination terms of the grasp-and-lift task: an episode ends when its world faults or its object falls off the table.
 
 Truncation (the episode's time is up) is not a termination: the value bootstraps through it.
+numpy arrays or torch tensors in, the same kind out (bgr.arrays).
 """
 
 from __future__ import annotations
@@ -10,6 +11,7 @@ from typing import TYPE_CHECKING, Mapping
 
 import numpy as np
 
+from bgr.arrays import namespace
 from bgr.tasks.grasp_lift.frame import Frame
 
 if TYPE_CHECKING:
@@ -22,7 +24,8 @@ def fell(object_z: np.ndarray, table_z: float, fall_height: float) -> np.ndarray
 
 
 def fault_term(f: Frame, cfg: GraspLiftConfig) -> np.ndarray:
-    return np.asarray(f.faults, dtype=bool)
+    xp = namespace(f.faults)
+    return xp.astype(xp.asarray(f.faults), xp.bool)
 
 
 def fell_term(f: Frame, cfg: GraspLiftConfig) -> np.ndarray:
@@ -34,7 +37,7 @@ TERMS = {"physics_fault": fault_term, "fell": fell_term}
 
 def any_of(flags: Mapping[str, np.ndarray]) -> np.ndarray:
     """Per world: whether any termination term holds."""
-    return reduce(np.logical_or, flags.values())
+    return reduce(namespace(*flags.values()).logical_or, flags.values())
 
 
 def truncated(steps: np.ndarray, max_steps: int, terminated: np.ndarray) -> np.ndarray:
