@@ -9,20 +9,38 @@ namespace, plus `einsum`/`moveaxis`); `device(x)` places the constants a functio
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 from array_api_compat import device as _device
-from array_api_compat import is_torch_array
+
+
+def is_torch_array(x) -> bool:
+    """Whether x is a torch tensor (without importing torch: a numpy-only caller never loads it)."""
+    torch = sys.modules.get("torch")
+    return torch is not None and isinstance(x, torch.Tensor)
 
 
 def namespace(*arrays):
     """numpy, or array_api_compat.torch if any of `arrays` is a torch tensor (see `numpy_kernels`)."""
     for a in arrays:
-        if is_torch_array(a):
+        if type(a) is not np.ndarray and is_torch_array(a):
             if _numpy_kernels:
                 return _numpy_kernels[-1]
-            from array_api_compat import torch as xp
-            return xp
+            return _torch_namespace()
     return np
+
+
+def _torch_namespace():
+    """array_api_compat's torch namespace (imported on first use)."""
+    global _TORCH_XP
+    if _TORCH_XP is None:
+        from array_api_compat import torch as xp
+        _TORCH_XP = xp
+    return _TORCH_XP
+
+
+_TORCH_XP = None
 
 
 def _via_numpy(fn):
@@ -42,8 +60,7 @@ class _NumpyKernels:
     """
 
     def __init__(self):
-        from array_api_compat import torch as xp
-        self._xp = xp
+        self._xp = _torch_namespace()
         self.matmul = _via_numpy(np.matmul)
         self.einsum = _via_numpy(np.einsum)
         self.sin, self.cos, self.atan2, self.sqrt = (_via_numpy(f) for f in (np.sin, np.cos, np.arctan2, np.sqrt))

@@ -137,8 +137,11 @@ def test_kernel_dependent_functions_agree_to_a_few_ulp_and_exactly_on_numpy_kern
         ref = call(np.asarray)
         native = _np(call(_t))
         worst[name] = _max_rel(ref, native)
-        # Measured (seeds 0, 1; this CPU): <= 4 eps relative everywhere; 16 eps leaves room for other builds.
-        assert worst[name] <= 16 * EPS, (name, worst[name] / EPS)
+        # Measured over seeds 0-9 on this CPU: <= 2 eps relative, and 16 eps for the DLS solve, whose rounding
+        # error scales with cond(J J^T + lambda^2 I) (up to ~1 / lambda^2 = 400 here); 4x that leaves room for
+        # other builds of the same libraries.
+        bound = 64 * EPS if name.startswith("dls_ik") else 8 * EPS
+        assert worst[name] <= bound, (name, worst[name] / EPS)
         with numpy_kernels():
             assert _equal(ref, _np(call(_t))), name
 

@@ -522,8 +522,12 @@ class GraspLiftEnv(EnvBase):
         frame = self._frame(reading)
         self.hand.record(frame.hand_q, self.controller.q_cmd[:, hand], q_tgt)
         out = self._observe(frame)
-        truncated = terminations.truncated(torch.as_tensor(self.episode.steps, device=self.device), self.max_steps,
-                                           out["terminated"].reshape(-1))
+        terminated = out["terminated"].reshape(-1)
+        if self.tensor_device is None:
+            truncated = torch.as_tensor(terminations.truncated(self.episode.steps, self.max_steps, terminated.numpy()))
+        else:
+            truncated = terminations.truncated(torch.as_tensor(self.episode.steps, device=terminated.device),
+                                               self.max_steps, terminated)
         out["truncated"] = truncated.reshape(-1, 1)
         out["done"] = out["terminated"] | out["truncated"]
         return out
