@@ -32,7 +32,7 @@ STUDENT_OBS = ("q_cmd", "q_tgt", "q")
 
 
 class HandModule:
-    """Joint history, action split, Eq. 1 targets and grasp score of N hands (numpy arrays, (N, n) each)."""
+    """Joint history, action split, Eq. 1 targets and grasp score of N hands ((N, n) numpy arrays or tensors)."""
 
     def __init__(self, num_envs: int, lower, upper, pregrasp, *, synergy: SynergyBasis | None = None,
                  beta: float = 0.5, history: int = 5, student_obs: str = "q_cmd", tensor_device: str | None = None):
