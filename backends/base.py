@@ -52,6 +52,9 @@ class Backend(ABC):
     """N independent worlds of `scene`, stepped together."""
 
     name: ClassVar[str]
+    # Where the arrays this backend hands out and takes live: "cpu" for numpy arrays; a GPU engine that keeps
+    # its state in torch tensors names their device ("cuda:0"), and the env then runs its step on them.
+    device: str = "cpu"
 
     def __init__(self, scene: SceneSpec, num_envs: int, *, num_threads: int = 0, seed: int = 0):
         if num_envs < 1:
@@ -67,11 +70,6 @@ class Backend(ABC):
         if (scene.obstacles or scene.socket is not None) and not self.supports_scene_extras:
             raise UsageError(f"the {self.name} backend does not build scene obstacles or a socket yet "
                              "(SceneSpec.obstacles / socket: --scene obstacles or bulb); use --backend mujoco")
-
-    @property
-    def device(self) -> str:
-        """Where the engine keeps its arrays ("cpu", "cuda:0"); the contract's arrays are numpy whatever it is."""
-        return "cpu"
 
     # ----------------------------------------------------------------- time
     @property
