@@ -6,6 +6,7 @@ import json
 import os
 import re
 import signal
+import time
 
 import numpy as np
 import pytest
@@ -299,10 +300,18 @@ def _answer(x, conn):
     conn.send(x * 2)
 
 
+def _hang(conn):
+    time.sleep(60)                                 # what CoACD did for over an hour on a few blobs
+
+
 def test_a_crash_in_the_decomposer_process_is_an_error_naming_the_signal_not_the_end_of_bgr():
     assert importer.run_isolated(_answer, 21) == 42
     with pytest.raises(RuntimeError, match=r"killed by signal 11 \(SIGSEGV\)"):
         importer.run_isolated(_crash)
+    t0 = time.monotonic()
+    with pytest.raises(RuntimeError, match=r"ran past 0.5 s and was stopped"):
+        importer.run_isolated(_hang, timeout_s=0.5)
+    assert time.monotonic() - t0 < 30
 
 
 @pytest.mark.parametrize("name, content, problem", [

@@ -186,16 +186,22 @@ def _coacd_child(vertices: np.ndarray, faces: np.ndarray, kwargs: dict, conn) ->
         conn.close()
 
 
-def run_isolated(target, *args):
+DECOMPOSE_TIMEOUT_S = 600.0     # a blob takes 1-4 s; CoACD ran for over an hour on a few random_urdfs ones
+
+
+def run_isolated(target, *args, timeout_s: float | None = None):
     """`target(*args, conn)` in a child process; what it sends back. CoACD's C++ can crash on some meshes
-    (a segfault on a few of pybullet's random_urdfs blobs): in a child, a crash is a RuntimeError that
-    names the signal instead of the end of `bgr` with no message."""
+    (a segfault on a few of pybullet's random_urdfs blobs) or never return: in a child, a crash or a run
+    past `timeout_s` is a RuntimeError that says so, instead of the end of `bgr` with no message or a hang."""
     ctx = multiprocessing.get_context("forkserver")
     recv, send = ctx.Pipe(duplex=False)
     child = ctx.Process(target=target, args=(*args, send), daemon=True)
     child.start()
     send.close()
     try:
+        if not recv.poll(timeout_s):
+            child.kill()
+            raise RuntimeError(f"the decomposer's process ran past {timeout_s:g} s and was stopped")
         result = recv.recv()
     except EOFError:                # the child died before sending anything
         result = None
@@ -224,7 +230,8 @@ def _decompose(mesh: trimesh.Trimesh, opts: ImportOptions, source: Path, notes: 
                   preprocess_mode="off" if mesh.is_watertight else "on", resolution=1000,
                   mcts_iterations=50, mcts_nodes=10, mcts_max_depth=2, seed=0)
     try:
-        parts = run_isolated(_coacd_child, np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int64), kwargs)
+        parts = run_isolated(_coacd_child, np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int64), kwargs,
+                             timeout_s=DECOMPOSE_TIMEOUT_S)
         if isinstance(parts, str):
             raise RuntimeError(parts)
         out = [v for v in parts if len(v) >= 4]
