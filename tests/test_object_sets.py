@@ -389,3 +389,14 @@ def test_grasp_lift_env_runs_ycb_proxy_and_random_objects():
         assert np.all(pose[:, 2] > env.table_z - 0.01)                      # all still on (not through) the table
     finally:
         env.close()
+
+
+def test_import_folder_leaves_out_the_sources_it_is_told_to(tmp_path):
+    src = tmp_path / "src"
+    src.mkdir()
+    trimesh.creation.box(extents=[0.05, 0.04, 0.03]).export(src / "a.obj")
+    (src / "bad.obj").write_text("v nan nan nan\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")       # random_urdfs/168's kind
+    with pytest.raises(ObjectImportError, match=r"bad\.obj"):
+        import_folder(src, out=tmp_path / "cache")
+    (a,) = import_folder(src, out=tmp_path / "cache", exclude=("bad.obj",))
+    assert a.name == "a"

@@ -475,16 +475,17 @@ def _names(sources: list[Path], folder: Path) -> list[str]:
 
 
 def import_folder(folder: str | Path, out: str | Path | None = None, opts: ImportOptions = ImportOptions(),
-                  jobs: int = 1) -> tuple[ObjectSpec, ...]:
+                  jobs: int = 1, exclude: tuple[str, ...] = ()) -> tuple[ObjectSpec, ...]:
     """Import every URDF/OBJ/STL object of `folder` (recursive) into the cache; return their specs.
 
     `out`: the cache folder (default `default_cache()`); with `out` given, `out/objects.json`
     lists this folder's objects too, so `--objects OUT` loads them without the sources. `jobs`
     decompositions run in parallel processes. Warnings (coacd absent or failed, visual geometry
-    used, odd units) are issued once, when a file is first decomposed.
+    used, odd units) are issued once, when a file is first decomposed. `exclude`: source files left
+    out by their path relative to `folder` (a set's known-broken files, named by the caller).
     """
     folder = Path(folder).expanduser()
-    sources = find_sources(folder)
+    sources = [s for s in find_sources(folder) if s.relative_to(folder).as_posix() not in exclude]
     if not sources:
         raise ObjectImportError(f"{folder}: no .urdf, .obj or .stl file")
     cache = Path(out).expanduser() if out is not None else default_cache()
@@ -510,10 +511,11 @@ def import_folder(folder: str | Path, out: str | Path | None = None, opts: Impor
     return specs
 
 
-def is_cached(folder: str | Path, opts: ImportOptions = ImportOptions()) -> bool:
+def is_cached(folder: str | Path, opts: ImportOptions = ImportOptions(), exclude: tuple[str, ...] = ()) -> bool:
     """Whether every object of `folder` is already in the default cache (an import only hashes files)."""
-    cache = default_cache()
-    return all((cache / source_key(s, opts) / "meta.json").is_file() for s in find_sources(Path(folder)))
+    cache, folder = default_cache(), Path(folder)
+    return all((cache / source_key(s, opts) / "meta.json").is_file() for s in find_sources(folder)
+               if s.relative_to(folder).as_posix() not in exclude)
 
 
 def read_manifest(folder: str | Path) -> tuple[ObjectSpec, ...]:

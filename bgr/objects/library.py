@@ -180,17 +180,20 @@ def urdf_blobs_folder() -> Path:
     return folder
 
 
+# random_urdfs files that are not objects: left out of urdf-blobs, each with the reason.
+BROKEN_BLOBS = {"168/168.urdf": "its mesh 168.obj has NaN vertices"}
+
+
 def _urdf_blobs() -> tuple[ObjectSpec, ...]:
-    """The 1000 blobs of pybullet_data/random_urdfs, imported with CoACD once and cached (the first
-    use decomposes every mesh: tens of minutes on two cores; later uses hash the files)."""
+    """The 999 valid blobs of pybullet_data/random_urdfs (BROKEN_BLOBS left out), imported with CoACD once
+    and cached (the first use decomposes every mesh: tens of minutes on two cores; later uses hash the files)."""
     import sys
 
-
-    folder = urdf_blobs_folder()
-    if not is_cached(folder):
-        print(f"bgr: importing the urdf-blobs set from {folder} into {default_cache()} (once; tens of minutes)",
-              file=sys.stderr, flush=True)
-    return tuple(replace(o, name=f"blob_{o.name}") for o in import_folder(folder))
+    folder, broken = urdf_blobs_folder(), tuple(BROKEN_BLOBS)
+    if not is_cached(folder, exclude=broken):
+        print(f"bgr: importing the urdf-blobs set from {folder} into {default_cache()} (once; tens of minutes; "
+              f"left out: {', '.join(f'{k} ({v})' for k, v in BROKEN_BLOBS.items())})", file=sys.stderr, flush=True)
+    return tuple(replace(o, name=f"blob_{o.name}") for o in import_folder(folder, exclude=broken))
 
 
 OBJECT_SETS = {"default": default_objects, "ycb-proxy": _ycb_proxy, "ycb-spherical": _ycb_spherical,
