@@ -110,3 +110,13 @@ def obstacle_poses(x, n: int, k: int) -> np.ndarray:
     if a.shape != (n, k, 7):
         raise ValueError(f"set_obstacle_poses(poses): expected shape ({n}, {k}, 7), got {a.shape}")
     return object_poses("set_obstacle_poses(poses)", a.reshape(n * k, 7), n * k).reshape(n, k, 7)
+
+
+def reset_inputs(n: int, nq: int, q, object_pose, qd=None, object_velocity=None, normalize: bool = True):
+    """`Backend.reset`'s arguments for n worlds, checked: q (n, nq), object pose (n, 7), qd (n, nq) and
+    object velocity (n, 6), the velocities zero where not given."""
+    q = float_rows("reset(q)", q, n, nq)
+    pose = object_poses("reset(object_pose)", object_pose, n, normalize=normalize)
+    qd = np.zeros((n, nq)) if qd is None else float_rows("reset(qd)", qd, n, nq)
+    vel = np.zeros((n, 6)) if object_velocity is None else float_rows("reset(object_velocity)", object_velocity, n, 6)
+    return q, pose, qd, vel

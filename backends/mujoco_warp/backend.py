@@ -36,7 +36,7 @@ import warp as wp
 from bgr.backends.base import Backend, Contacts, SelfContact
 from bgr.backends.inputs import (
     float_rows, joint_commands, object_choice, object_frictions, object_masses, object_poses, obstacle_poses, servo_gains,
-    world_ids,
+    reset_inputs, world_ids,
 )
 from bgr.backends.mujoco.contacts import hand_object_contacts, robot_self_contacts
 from bgr.backends.mujoco.frames import to_joint_velocity, to_world_velocity
@@ -235,11 +235,7 @@ class MujocoWarpBackend(Backend):
     def reset(self, env_ids, q, object_pose, qd=None, object_velocity=None) -> None:
         ids = world_ids(env_ids, self.num_envs)
         n, L = len(ids), self.layout
-        q = float_rows("reset(q)", q, n, self.nq)
-        pose = object_poses("reset(object_pose)", object_pose, n)
-        qd = np.zeros((n, self.nq)) if qd is None else float_rows("reset(qd)", qd, n, self.nq)
-        vel = (np.zeros((n, 6)) if object_velocity is None
-               else float_rows("reset(object_velocity)", object_velocity, n, 6))
+        q, pose, qd, vel = reset_inputs(n, self.nq, q, object_pose, qd, object_velocity)
         if not n:
             return
         mask = np.zeros(self.num_envs, dtype=bool)

@@ -27,6 +27,7 @@ import numpy as np
 from bgr.backends.base import Backend, Contacts
 from bgr.backends.inputs import (
     float_rows, joint_commands, object_choice, object_frictions, object_masses, object_poses, servo_gains, world_ids,
+    reset_inputs,
 )
 from bgr.backends.pybullet import params
 from bgr.backends.pybullet.group import (
@@ -146,12 +147,8 @@ class PybulletBackend(Backend):
     def reset(self, env_ids, q, object_pose, qd=None, object_velocity=None) -> None:
         ids = world_ids(env_ids, self.num_envs)
         n = len(ids)
-        q = float_rows("reset(q)", q, n, self.nq)
-        # Passed on as given: normalising here would change the last bits of the measured results.
-        pose = object_poses("reset(object_pose)", object_pose, n, normalize=False)
-        qd = np.zeros((n, self.nq)) if qd is None else float_rows("reset(qd)", qd, n, self.nq)
-        vel = (np.zeros((n, 6)) if object_velocity is None
-               else float_rows("reset(object_velocity)", object_velocity, n, 6))
+        # The pose passed on as given: normalising here would change the last bits of the measured results.
+        q, pose, qd, vel = reset_inputs(n, self.nq, q, object_pose, qd, object_velocity, normalize=False)
         if np.any(np.abs(qd) >= params.FAULT_JOINT_SPEED) or np.any(
                 np.linalg.norm(vel[:, :3], axis=1) >= params.FAULT_OBJECT_SPEED) or np.any(
                 np.linalg.norm(vel[:, 3:], axis=1) >= params.FAULT_OBJECT_SPIN):
